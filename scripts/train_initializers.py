@@ -1,0 +1,85 @@
+"""Trains the default platform's FK initializers and writes them to models/initializers/.
+
+    python scripts/train_initializers.py            # train svr + mlp with the defaults
+    python scripts/train_initializers.py --cv       # first cross-validate the SVR grid
+
+--cv runs K-fold cross-validation of the shared SVR hyper-parameters (gamma, C, epsilon) over a
+grid, scoring the RMS position error (mm) of the predicted pose on the held-out folds, and
+writes the table to models/initializers/svr_cross_validation.json. The defaults in
+gsp_drake.initializers.SvrParameters are the winner of that table.
+"""
+
+import argparse
+import itertools
+import json
+import time
+
+import numpy as np
+from sklearn.model_selection import KFold
+from sklearn.svm import SVR
+
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.initializers import (
+    SHIPPED_DIR,
+    MlpInitializer,
+    SvrInitializer,
+    SvrParameters,
+    shipped_path,
+    training_data,
+)
+from gsp_drake.kinematics import pose_from_dual_quaternion
+from gsp_drake.workspace import Workspace
+
+
+def cross_validate(geometry, workspace, samples, folds, grid, seed=0):
+    X, Y = training_data(geometry, workspace, samples, seed)
+    rows = []
+    for gamma, C, epsilon in grid:
+        errors, seconds = [], 0.0
+        for train, test in KFold(folds, shuffle=True, random_state=seed).split(X):
+            x_mean, x_scale = X[train].mean(0), X[train].std(0)
+            y_mean, y_scale = Y[train].mean(0), Y[train].std(0)
+            Xs = (X - x_mean) / x_scale
+            Ys = (Y - y_mean) / y_scale
+            start = time.perf_counter()
+            pred = np.column_stack([
+                SVR(kernel="rbf", gamma=gamma, C=C, epsilon=epsilon, cache_size=500)
+                .fit(Xs[train], Ys[train, k]).predict(Xs[test]) for k in range(8)])
+            seconds += time.perf_counter() - start
+            p_pred, _ = pose_from_dual_quaternion(pred * y_scale + y_mean)
+            p_true, _ = pose_from_dual_quaternion(Y[test])
+            errors.append(np.sum((p_pred - p_true) ** 2, axis=1))
+        rms_mm = 1e3 * float(np.sqrt(np.mean(np.concatenate(errors))))
+        rows.append(dict(gamma=gamma, C=C, epsilon=epsilon, cv_rms_position_mm=rms_mm,
+                         fit_seconds_per_fold=seconds / folds))
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cv", action="store_true", help="cross-validate the SVR grid first")
+    parser.add_argument("--cv-samples", type=int, default=SvrParameters().samples)
+    parser.add_argument("--folds", type=int, default=3)
+    args = parser.parse_args()
+    geometry, workspace = GspGeometry.default(), Workspace()
+    if args.cv:
+        grid = list(itertools.product([0.005, 0.01, 0.02, 0.05], [10.0, 100.0, 1000.0],
+                                      [1e-3, 1e-2]))
+        rows = cross_validate(geometry, workspace, args.cv_samples, args.folds, grid)
+        best = min(rows, key=lambda row: row["cv_rms_position_mm"])
+        out = dict(samples=args.cv_samples, folds=args.folds, workspace=workspace.__dict__,
+                   best=best, table=rows)
+        SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
+        (SHIPPED_DIR / "svr_cross_validation.json").write_text(json.dumps(out, indent=1) + "\n")
+        print("best:", best)
+    for cls in (SvrInitializer, MlpInitializer):
+        initializer = cls.train(geometry, workspace)
+        initializer.save(shipped_path(cls.name))
+        print(f"{cls.name}: trained in {initializer.info['training_seconds']:.1f} s -> "
+              f"{shipped_path(cls.name)}")
+
+
+if __name__ == "__main__":
+    main()
