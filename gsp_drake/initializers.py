@@ -11,6 +11,7 @@ import dataclasses
 import json
 import os
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -172,21 +173,31 @@ class SvrInitializer(_LearnedInitializer):
     name = "svr"
     array_names = ("support_vectors", "dual_coef", "intercept", "gamma")
 
-    def guess(self, r):
-        x = self._inputs(r)
-        sv = self._support_vectors
-        if x.ndim == 1:
-            d = x - sv
-            k = np.exp(-self._gamma * np.einsum("ij,ij->i", d, d))
-            return self._outputs(k @ self._dual_coef + self._intercept)
-        d2 = (np.einsum("ij,ij->i", x, x)[:, None] - 2.0 * (x @ sv.T)
-              + self._sv_sq[None, :])
-        return self._outputs(np.exp(-self._gamma * d2) @ self._dual_coef + self._intercept)
-
     def __init__(self, geometry, workspace, scaling, arrays, info):
         super().__init__(geometry, workspace, scaling, arrays, info)
-        self._gamma = float(arrays["gamma"])
-        self._sv_sq = np.einsum("ij,ij->i", self._support_vectors, self._support_vectors)
+        gamma = float(arrays["gamma"])
+        sv = self._support_vectors
+        # exp(-γ|x - s|²) = exp(x·(2γ s) - γ|s|²) · exp(-γ|x|²): one matrix product and one
+        # in-place exp per call; the output scaling is folded into the coefficients.
+        self._gamma = gamma
+        self._A = np.ascontiguousarray(2.0 * gamma * sv.T)
+        self._b = -gamma * np.einsum("ij,ij->i", sv, sv)
+        self._coef = self._dual_coef * scaling.y_scale
+        self._offset = self._intercept * scaling.y_scale + scaling.y_mean
+        self._x_gain = 1.0 / scaling.x_scale
+        self._x_shift = -scaling.x_mean / scaling.x_scale
+
+    def guess(self, r):
+        x = np.asarray(r, dtype=float) * self._x_gain + self._x_shift
+        k = x @ self._A
+        k += self._b
+        np.exp(k, out=k)
+        if x.ndim == 1:
+            return (k @ self._coef) * np.exp(-self._gamma * (x @ x)) + self._offset
+        y = k @ self._coef
+        y *= np.exp(-self._gamma * np.einsum("ij,ij->i", x, x))[:, None]
+        y += self._offset
+        return y
 
     @classmethod
     def train(cls, geometry, workspace=None, parameters=None, seed=0):
@@ -230,6 +241,7 @@ class MlpInitializer(_LearnedInitializer):
 
     @classmethod
     def train(cls, geometry, workspace=None, parameters=None, seed=0):
+        from sklearn.exceptions import ConvergenceWarning
         from sklearn.neural_network import MLPRegressor
 
         workspace = workspace or Workspace()
@@ -240,13 +252,18 @@ class MlpInitializer(_LearnedInitializer):
         net = MLPRegressor(hidden_layer_sizes=tuple(parameters.hidden_layers),
                            activation="tanh", solver="lbfgs", max_iter=parameters.max_iter,
                            alpha=parameters.alpha, tol=1e-10, random_state=seed)
-        net.fit((X - scaling.x_mean) / scaling.x_scale, (Y - scaling.y_mean) / scaling.y_scale)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ConvergenceWarning)
+            net.fit((X - scaling.x_mean) / scaling.x_scale,
+                    (Y - scaling.y_mean) / scaling.y_scale)
+        stopped_early = any(issubclass(w.category, ConvergenceWarning) for w in caught)
         if len(net.coefs_) != 3:
             raise ValueError("MlpInitializer stores exactly two hidden layers")
         arrays = {f"W{i}": w for i, w in enumerate(net.coefs_)}
         arrays.update({f"b{i}": b for i, b in enumerate(net.intercepts_)})
         info = dict(parameters=dataclasses.asdict(parameters), seed=seed,
-                    training_seconds=time.perf_counter() - start, iterations=int(net.n_iter_))
+                    training_seconds=time.perf_counter() - start, iterations=int(net.n_iter_),
+                    reached_max_iter=stopped_early)
         return cls(geometry, workspace, scaling, arrays, info)
 
 

@@ -7,10 +7,11 @@ quaternion and eta = 1/2 (0, p) ⊗ zeta.
 """
 
 import dataclasses
+import math
 
 import numpy as np
-from scipy.linalg.lapack import dposv
 
+from gsp_drake import lm_kernels
 from gsp_drake.rotations import (
     left_matrix,
     quaternion_conjugate,
@@ -106,22 +107,15 @@ def validate_leg_lengths(geometry, leg_lengths):
     r = np.asarray(leg_lengths, dtype=float)
     if r.ndim not in (1, 2) or r.shape[-1] != 6:
         raise ValueError(f"leg lengths must have shape (6,) or (N, 6), got {r.shape}")
-    if not np.isfinite(r.sum()):
+    if r.ndim == 1:
+        values = r.tolist()  # six Python floats check faster than numpy reductions
+        if all(0.0 < v < math.inf for v in values):
+            return r
+    elif bool(((r > 0) & (r < math.inf)).all()):
+        return r
+    if not np.all(np.isfinite(r)):
         raise ValueError("leg lengths must be finite (got NaN or inf)")
-    if r.min() <= 0:
-        raise ValueError(f"leg lengths must be positive, got min {r.min():.6g} m")
-    return r
-
-
-def _position_tensor():
-    """T (12, 4) with p = 2 ((T zeta).reshape(3, 4)) eta, the vector part of 2 eta ⊗ conj(zeta)."""
-    T = np.zeros((3, 4, 4))
-    for j in range(4):
-        zeta = np.eye(4)[j]
-        for i in range(4):
-            eta = np.eye(4)[i]
-            T[:, i, j] = quaternion_multiply(eta, quaternion_conjugate(zeta))[1:]
-    return T.reshape(12, 4)
+    raise ValueError(f"leg lengths must be positive, got min {r.min():.6g} m")
 
 
 @dataclasses.dataclass
@@ -143,12 +137,15 @@ class FkResult:
 
 
 class LevenbergMarquardt:
-    """Batched LM on the eight FK quadratics, with the analytic Jacobian and Nielsen's damping
-    update. The unknowns are rho; the equations are square (8 x 8), so near a regular solution
-    the solve converges quadratically like Gauss-Newton."""
+    """LM on the eight FK quadratics F_k(rho) = 1/2 rho' Q_k rho - c_k with the analytic
+    Jacobian (rows (Q_k rho)') and Marquardt's damping update, compiled (``lm_kernels``).
+
+    ``solve`` returns the final iterates made exact unit dual quaternions, the poses they stand
+    for (p, zeta), the leg-length residuals max_i |r_i(pose) - r_i| and the steps taken.
+    """
 
     def __init__(self, geometry, *, max_iterations=50, tolerance=1e-10, initial_damping=1e-8):
-        if max_iterations < 1:
+        if int(max_iterations) < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
         if not tolerance > 0:
             raise ValueError(f"tolerance must be positive, got {tolerance}")
@@ -156,101 +153,17 @@ class LevenbergMarquardt:
         self.max_iterations = int(max_iterations)
         self.tolerance = float(tolerance)
         self.initial_damping = float(initial_damping)
-        Q = fk_quadratic_forms(geometry)
-        self._Q_flat = Q.reshape(64, 8)
-        self._Q_flat_T = np.ascontiguousarray(self._Q_flat.T)
-        self._eye = np.eye(8)
-        # The equation residual at which the leg-length error is far below the tolerance:
-        # |F_i| = |r_i(rho)^2 - r_i^2| ≈ 2 r_i |dr_i|.
-        self._f_tolerance = 1e-3 * self.tolerance
+        self.Q = np.ascontiguousarray(fk_quadratic_forms(geometry))
+        # Iterate until |F| is below this: |F_i| = |r_i(rho)^2 - r_i^2| ≈ 2 r_i |dr_i|, so the
+        # leg-length error is then a small fraction of the tolerance for legs up to a few metres.
+        self.f_tolerance = 1e-2 * self.tolerance
 
-    def _c(self, r):
-        c = np.zeros(r.shape[:-1] + (8,))
-        c[..., :6] = r * r
-        c[..., 6] = 1.0
-        return c
-
-    def solve_one(self, r, rho):
-        """Single solve: r (6,), guess rho (8,) -> (rho, iterations). Kept lean: it runs once
-        per control step."""
-        Q_flat = self._Q_flat
-        c = self._c(r)
-        J = (Q_flat @ rho).reshape(8, 8)
-        F = 0.5 * (J @ rho) - c
-        cost = float(F @ F)
-        mu = self.initial_damping * float(np.max(np.einsum("ij,ij->j", J, J)))
-        eye = self._eye
-        nu = 2.0
-        cost_tolerance = self._f_tolerance ** 2
-        iterations = 0
-        while cost > cost_tolerance and iterations < self.max_iterations:
-            JT = J.T
-            g = JT @ F
-            _, delta, info = dposv(JT @ J + mu * eye, g)
-            iterations += 1
-            if info != 0:
-                mu *= nu
-                nu *= 2.0
-                continue
-            rho_new = rho - delta
-            J_new = (Q_flat @ rho_new).reshape(8, 8)
-            F_new = 0.5 * (J_new @ rho_new) - c
-            cost_new = float(F_new @ F_new)
-            if cost_new < cost:
-                predicted = float(delta @ (mu * delta + g))
-                gain = (cost - cost_new) / predicted if predicted > 0 else 1.0
-                mu *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
-                nu = 2.0
-                rho, J, F, cost = rho_new, J_new, F_new, cost_new
-            else:
-                mu *= nu
-                nu *= 2.0
-        return rho, iterations
-
-    def solve_batch(self, r, rho):
-        """Batched solve: r (N, 6), guesses rho (N, 8) -> (rho, iterations (N,))."""
-        n = r.shape[0]
-        rho = rho.copy()
-        c = self._c(r)
-        iterations = np.zeros(n, dtype=int)
-
-        def evaluate(x, cc):
-            J = (x @ self._Q_flat_T).reshape(-1, 8, 8)
-            F = 0.5 * np.einsum("nki,ni->nk", J, x) - cc
-            return J, F
-
-        J, F = evaluate(rho, c)
-        cost = np.einsum("nk,nk->n", F, F)
-        mu = self.initial_damping * np.max(np.einsum("nki,nki->ni", J, J), axis=1)
-        nu = np.full(n, 2.0)
-        eye = np.eye(8)
-        active = np.max(np.abs(F), axis=1) > self._f_tolerance
-        for _ in range(self.max_iterations):
-            idx = np.flatnonzero(active)
-            if idx.size == 0:
-                break
-            Ja, Fa, rhoa = J[idx], F[idx], rho[idx]
-            JT = np.swapaxes(Ja, 1, 2)
-            g = np.einsum("nij,nj->ni", JT, Fa)
-            A = JT @ Ja + mu[idx, None, None] * eye
-            delta = np.linalg.solve(A, g[..., None])[..., 0]
-            rho_new = rhoa - delta
-            J_new, F_new = evaluate(rho_new, c[idx])
-            cost_new = np.einsum("nk,nk->n", F_new, F_new)
-            iterations[idx] += 1
-            better = cost_new < cost[idx]
-            predicted = np.einsum("ni,ni->n", delta, mu[idx, None] * delta + g)
-            gain = np.where(predicted > 0, (cost[idx] - cost_new) / np.where(
-                predicted > 0, predicted, 1.0), 1.0)
-            acc, rej = idx[better], idx[~better]
-            mu[acc] *= np.maximum(1.0 / 3.0, 1.0 - (2.0 * gain[better] - 1.0) ** 3)
-            nu[acc] = 2.0
-            rho[acc], J[acc], F[acc], cost[acc] = (rho_new[better], J_new[better],
-                                                   F_new[better], cost_new[better])
-            mu[rej] *= nu[rej]
-            nu[rej] *= 2.0
-            active[acc] = np.max(np.abs(F[acc]), axis=1) > self._f_tolerance
-        return rho, iterations
+    def solve(self, r, rho0):
+        """r (6,) or (N, 6), guesses rho0 of the same batch shape -> (rho, pose, residual,
+        iterations)."""
+        kernel = lm_kernels.solve_one if r.ndim == 1 else lm_kernels.solve_many
+        return kernel(self.Q, np.ascontiguousarray(r), np.ascontiguousarray(rho0),
+                      self.f_tolerance, self.max_iterations, self.initial_damping)
 
 
 class ForwardKinematics:
@@ -279,7 +192,6 @@ class ForwardKinematics:
         self.lm = LevenbergMarquardt(geometry, max_iterations=max_iterations,
                                      tolerance=tolerance)
         self.tolerance = float(tolerance)
-        self._T = _position_tensor()
 
     def initial_guess(self, leg_lengths):
         r = validate_leg_lengths(self.geometry, leg_lengths)
@@ -295,55 +207,18 @@ class ForwardKinematics:
             rho0 = self.initializer.guess(r)
         else:
             rho0 = np.asarray(initial_guess, dtype=float)
-            if rho0.shape != r.shape[:-1] + (8,) or not np.all(np.isfinite(rho0)):
+            if rho0.shape != r.shape[:-1] + (8,) or not math.isfinite(rho0.sum()):
                 raise ValueError(f"initial_guess must be finite with shape "
                                  f"{r.shape[:-1] + (8,)}, got {rho0.shape}")
+        _, pose, residual, iterations = self.lm.solve(r, rho0)
         if single:
-            rho, iterations = self.lm.solve_one(r, rho0)
-            return self._result_one(r, rho, iterations, rho0)
-        rho, iterations = self.lm.solve_batch(r, rho0)
-        return self._result(r, rho, iterations, rho0)
-
-    def _result_one(self, r, rho, iterations, rho0):
-        """``_result`` for one solve, in a handful of numpy calls (the control-loop path).
-
-        rho is first made an exact unit dual quaternion (zeta normalised, eta projected onto
-        zeta's orthogonal complement), so that the leg lengths of the pose it stands for are
-        exactly sqrt(rho' M_i rho)."""
-        norm = np.sqrt(rho[:4] @ rho[:4])
-        if not (norm > 0 and np.isfinite(rho @ rho)):
-            return self._failed_one(np.inf, iterations, rho0)
-        zeta = rho[:4] / norm
-        eta = rho[4:] / norm
-        eta = eta - (zeta @ eta) * zeta
-        rho_n = np.concatenate([zeta, eta])
-        quad = (self.lm._Q_flat @ rho_n).reshape(8, 8) @ rho_n
-        residual = float(np.max(np.abs(np.sqrt(0.5 * quad[:6]) - r)))
-        if not residual <= self.tolerance:
-            return self._failed_one(residual, iterations, rho0)
-        position = 2.0 * ((self._T @ zeta).reshape(3, 4) @ eta)
-        quaternion = zeta if zeta[0] >= 0 else -zeta
-        return FkResult(position=position, quaternion=quaternion, converged=True,
+            if residual <= self.tolerance:
+                return FkResult(position=pose[:3], quaternion=pose[3:], converged=True,
+                                iterations=iterations, residual=residual, initial_guess=rho0)
+            return FkResult(position=np.full(3, np.nan), quaternion=np.full(4, np.nan),
+                            converged=False, iterations=iterations, residual=residual,
+                            initial_guess=rho0)
+        converged = residual <= self.tolerance
+        pose[~converged] = np.nan
+        return FkResult(position=pose[:, :3], quaternion=pose[:, 3:], converged=converged,
                         iterations=iterations, residual=residual, initial_guess=rho0)
-
-    @staticmethod
-    def _failed_one(residual, iterations, rho0):
-        return FkResult(position=np.full(3, np.nan), quaternion=np.full(4, np.nan),
-                        converged=False, iterations=iterations, residual=residual,
-                        initial_guess=rho0)
-
-    def _result(self, r, rho, iterations, rho0):
-        with np.errstate(invalid="ignore", divide="ignore"):
-            position, quaternion = pose_from_dual_quaternion(rho)
-            finite = np.all(np.isfinite(position), axis=-1) & np.all(np.isfinite(quaternion),
-                                                                      axis=-1)
-            safe_p = np.where(finite[..., None], position, 0.0)
-            safe_q = np.where(finite[..., None], quaternion, np.array([1.0, 0, 0, 0]))
-            legs = np.linalg.norm(leg_vectors(self.geometry, safe_p, safe_q), axis=-1)
-        residual = np.where(finite, np.max(np.abs(legs - r), axis=-1), np.inf)
-        converged = finite & (residual <= self.tolerance)
-        position = np.where(converged[..., None], position, np.nan)
-        quaternion = np.where(converged[..., None], quaternion, np.nan)
-        return FkResult(position=position, quaternion=quaternion, converged=converged,
-                        iterations=np.asarray(iterations), residual=residual,
-                        initial_guess=rho0)

@@ -14,11 +14,11 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.systems.framework import DiagramBuilder
 
 from gsp_drake.geometry import MODELS_DIR, GspGeometry

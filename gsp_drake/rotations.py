@@ -48,9 +48,11 @@ def quaternion_from_rotation_vector(v):
 
 
 def rotation_angle_between(q1, q2):
-    """Angle (rad) of the relative rotation between unit quaternions q1 and q2."""
-    dot = np.abs(np.sum(np.asarray(q1) * np.asarray(q2), axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+    """Angle (rad) of the relative rotation between unit quaternions q1 and q2 (atan2 form,
+    accurate down to round-off, unlike arccos of the dot product)."""
+    relative = quaternion_multiply(quaternion_conjugate(q1), q2)
+    return 2.0 * np.arctan2(np.linalg.norm(relative[..., 1:], axis=-1),
+                            np.abs(relative[..., 0]))
 
 
 def left_matrix(q):

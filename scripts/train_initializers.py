@@ -6,7 +6,9 @@
 --cv runs K-fold cross-validation of the shared SVR hyper-parameters (gamma, C, epsilon) over a
 grid, scoring the RMS position error (mm) of the predicted pose on the held-out folds, and
 writes the table to models/initializers/svr_cross_validation.json. The defaults in
-gsp_drake.initializers.SvrParameters are the winner of that table.
+gsp_drake.initializers.SvrParameters are the most accurate setting of that table whose fit
+stays within --fit-budget seconds per fold (so that training the default initializer stays
+under a minute).
 """
 
 import argparse
@@ -62,13 +64,18 @@ def main():
     parser.add_argument("--cv", action="store_true", help="cross-validate the SVR grid first")
     parser.add_argument("--cv-samples", type=int, default=SvrParameters().samples)
     parser.add_argument("--folds", type=int, default=3)
+    parser.add_argument("--fit-budget", type=float, default=20.0,
+                        help="largest fit time (s) per fold a chosen setting may take")
     args = parser.parse_args()
     geometry, workspace = GspGeometry.default(), Workspace()
     if args.cv:
-        grid = list(itertools.product([0.005, 0.01, 0.02, 0.05], [10.0, 100.0, 1000.0],
-                                      [1e-3, 1e-2]))
+        grid = list(itertools.product([0.005, 0.01, 0.02], [10.0, 100.0], [1e-3, 1e-2]))
+        grid += [(0.01, 1000.0, 1e-3)]
         rows = cross_validate(geometry, workspace, args.cv_samples, args.folds, grid)
-        best = min(rows, key=lambda row: row["cv_rms_position_mm"])
+        # The most accurate setting whose fit fits the issue's training budget (60 s for the
+        # whole default initializer; a fold's fit runs on 1 - 1/folds of the samples).
+        affordable = [row for row in rows if row["fit_seconds_per_fold"] <= args.fit_budget]
+        best = min(affordable or rows, key=lambda row: row["cv_rms_position_mm"])
         out = dict(samples=args.cv_samples, folds=args.folds, workspace=workspace.__dict__,
                    best=best, table=rows)
         SHIPPED_DIR.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,169 @@
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from gsp_drake.kinematics import inverse_kinematics
+from gsp_drake.model import DEFAULT_SDF, make_plant, make_sdf
+from gsp_drake.workspace import rpy_quaternion
+
+DRAKE_NS = "{http://drake.mit.edu}"
+
+
+@pytest.fixture(scope="module")
+def built(geometry):
+    builder, gsp = make_plant(geometry)
+    diagram = builder.Build()
+    return diagram, gsp
+
+
+def _plant_context(diagram, gsp):
+    context = diagram.CreateDefaultContext()
+    return context, gsp.plant.GetMyMutableContextFromRoot(context)
+
+
+def test_sdf_in_models_is_generated_from_the_geometry(geometry):
+    assert DEFAULT_SDF.read_text() == make_sdf(geometry), (
+        "models/gough_stewart.sdf is stale: run `gsp-drake generate-model`")
+
+
+def test_sdf_constraints_and_joints_are_the_geometry(geometry):
+    root = ET.parse(DEFAULT_SDF).getroot()
+    model = root.find("model")
+    balls = model.findall(f"{DRAKE_NS}ball_constraint")
+    assert len(balls) == 6
+    for i, ball in enumerate(balls):
+        assert ball.find(f"{DRAKE_NS}ball_constraint_body_A").text == f"upper_{i + 1}"
+        assert ball.find(f"{DRAKE_NS}ball_constraint_body_B").text == "platform"
+        p_BQ = np.array(ball.find(f"{DRAKE_NS}ball_constraint_p_BQ").text.split(), float)
+        np.testing.assert_array_equal(p_BQ, geometry.platform_points[i])
+    types = {j.get("name"): j.get("type") for j in model.findall("joint")}
+    assert sum(t == "universal" for t in types.values()) == 6
+    assert sum(t == "prismatic" for t in types.values()) == 6
+
+
+def test_plant_joint_positions_are_the_geometry(built, geometry):
+    diagram, gsp = built
+    _, pc = _plant_context(diagram, gsp)
+    for i in range(6):
+        p_WAi = gsp.plant.EvalBodyPoseInWorld(pc, gsp.lower[i]).translation()
+        np.testing.assert_allclose(p_WAi, geometry.base_points[i], atol=1e-12)
+    p, _ = gsp.platform_pose(pc)
+    np.testing.assert_allclose(p, geometry.home_position, atol=1e-12)
+    assert gsp.loop_closure_gaps(pc).max() < 1e-9
+
+
+def test_six_degrees_of_freedom_once_closed(built, poses):
+    diagram, gsp = built
+    _, pc = _plant_context(diagram, gsp)
+    p, q = poses
+    gsp.assemble(pc, p[3], q[3])
+    Jc = gsp.constraint_jacobian(pc)
+    assert Jc.shape == (18, 24)
+    singular_values = np.linalg.svd(Jc, compute_uv=False)
+    assert singular_values[-1] > 1e-3  # the 18 constraints are independent
+    assert gsp.plant.num_velocities() - np.linalg.matrix_rank(Jc) == 6
+    S = gsp.leg_velocity_basis(pc)
+    np.testing.assert_allclose(Jc @ S, 0.0, atol=1e-12)
+
+
+def test_assembly_closes_the_chain_and_lengths_match_ik(built, geometry, poses):
+    diagram, gsp = built
+    _, pc = _plant_context(diagram, gsp)
+    p, q = poses
+    for k in range(0, 200, 20):
+        gsp.assemble(pc, p[k], q[k])
+        assert gsp.loop_closure_gaps(pc).max() < 1e-9
+        pose_p, pose_q = gsp.platform_pose(pc)
+        np.testing.assert_allclose(pose_p, p[k], atol=1e-12)
+        ik = inverse_kinematics(geometry, p[k], q[k])
+        np.testing.assert_allclose(gsp.leg_lengths(pc), ik, atol=1e-12)
+        # The same lengths measured between the bodies' joint centres, not from q.
+        on_legs, _ = gsp.ball_points(pc)
+        p_WA = np.array([gsp.plant.EvalBodyPoseInWorld(pc, b).translation() for b in gsp.lower])
+        np.testing.assert_allclose(np.linalg.norm(on_legs - p_WA, axis=1), ik, atol=1e-12)
+
+
+def test_assembly_refuses_a_pose_outside_the_stroke(built, geometry):
+    diagram, gsp = built
+    _, pc = _plant_context(diagram, gsp)
+    with pytest.raises(ValueError, match="outside the stroke"):
+        gsp.assemble(pc, geometry.home_position + [0, 0, 0.5], [1, 0, 0, 0])
+
+
+def _simulate_with_forces(diagram, gsp, position, quaternion, forces_of_time, duration):
+    context, pc = _plant_context(diagram, gsp)
+    gsp.assemble(pc, position, quaternion)
+    port = gsp.plant.get_actuation_input_port()
+    simulator = Simulator(diagram, context)
+    simulator.Initialize()
+    worst = gsp.loop_closure_gaps(pc).max()
+    for t in np.arange(0.01, duration + 1e-9, 0.01):
+        port.FixValue(pc, forces_of_time(t))
+        simulator.AdvanceTo(t)
+        worst = max(worst, gsp.loop_closure_gaps(pc).max())
+    return pc, worst
+
+
+def test_static_equilibrium_forces_hold_the_platform(built, poses):
+    diagram, gsp = built
+    p, q = poses
+    _, pc = _plant_context(diagram, gsp)
+    gsp.assemble(pc, p[5], q[5])
+    f = gsp.static_equilibrium_forces(pc)
+    assert np.all(np.isfinite(f)) and np.all(f > 0)
+    # The forces balance the platform's weight plus the legs' share of theirs.
+    pc, _ = _simulate_with_forces(diagram, gsp, p[5], q[5], lambda t: f, 1.0)
+    position, _ = gsp.platform_pose(pc)
+    assert np.linalg.norm(position - p[5]) < 1e-4
+    # Without them the platform falls: the test can fail.
+    pc, _ = _simulate_with_forces(diagram, gsp, p[5], q[5], lambda t: 0.9 * f, 0.2)
+    position, _ = gsp.platform_pose(pc)
+    assert np.linalg.norm(position - p[5]) > 1e-3
+
+
+def test_loop_stays_closed_under_leg_forces(built, geometry):
+    """2 s of a 0.8 Hz motion of a few cm and degrees, driven by leg forces (equilibrium
+    forces plus leg-space PD: the open-loop platform is unstable)."""
+    diagram, gsp = built
+    context, pc = _plant_context(diagram, gsp)
+    gsp.assemble(pc, geometry.home_position, geometry.home_quaternion)
+    f0 = gsp.static_equilibrium_forces(pc)
+    w = 2 * np.pi * 0.8
+
+    def desired(t):
+        s = 1 - np.cos(w * t)
+        p = geometry.home_position + s * np.array([0.03, -0.02, 0.02])
+        return inverse_kinematics(geometry, p, rpy_quaternion(0.05 * s, -0.03 * s, 0.04 * s))
+
+    simulator = Simulator(diagram, context)
+    simulator.Initialize()
+    port = gsp.plant.get_actuation_input_port()
+    worst, moved = 0.0, 0.0
+    for k in range(1, 2001):
+        t = 1e-3 * k
+        r_dot_g = (desired(t + 1e-5) - desired(t - 1e-5)) / 2e-5
+        f = f0 + 2000 * (desired(t) - gsp.leg_lengths(pc)) + 60 * (r_dot_g -
+                                                                  gsp.leg_velocities(pc))
+        port.FixValue(pc, f)
+        simulator.AdvanceTo(t)
+        worst = max(worst, gsp.loop_closure_gaps(pc).max())
+        moved = max(moved, np.linalg.norm(gsp.platform_pose(pc)[0] - geometry.home_position))
+    assert moved > 0.05  # it did move (6 cm at the peak)
+    assert np.abs(desired(2.0) - gsp.leg_lengths(pc)).max() < 2e-3
+    assert worst < 1e-6
+
+
+def test_custom_platform_builds_and_closes(other_geometry):
+    builder, gsp = make_plant(other_geometry)
+    diagram = builder.Build()
+    context, pc = _plant_context(diagram, gsp)
+    assert gsp.loop_closure_gaps(pc).max() < 1e-9
+    np.testing.assert_allclose(gsp.plant.CalcTotalMass(pc) - 1.0,  # the base link is 1 kg
+                               other_geometry.platform_mass + 12 * 0.1, atol=1e-12)
+    p = other_geometry.home_position + [0.02, -0.01, 0.03]
+    gsp.assemble(pc, p, [1, 0, 0, 0])
+    np.testing.assert_allclose(gsp.leg_lengths(pc),
+                               inverse_kinematics(other_geometry, p, [1, 0, 0, 0]), atol=1e-12)
+    assert gsp.loop_closure_gaps(pc).max() < 1e-9
