@@ -41,7 +41,7 @@ class SvrParameters:
     models/initializers/svr_cross_validation.json (scripts/train_initializers.py --cv)."""
 
     gamma: float = 0.01
-    C: float = 100.0
+    C: float = 300.0
     epsilon: float = 1e-3
     samples: int = 1000
 

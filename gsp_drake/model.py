@@ -14,8 +14,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -151,6 +150,13 @@ class GspPlant:
     universal: list
     prismatic: list
 
+    def __post_init__(self):
+        self._R_BL = leg_frame_rotations(self.geometry)
+        self._universal_positions = np.array([[j.position_start(), j.position_start() + 1]
+                                              for j in self.universal])
+        start = self.platform.floating_positions_start()
+        self._platform_positions = np.arange(start, start + 7)
+
     @property
     def home_leg_lengths(self):
         return self.geometry.home_leg_lengths
@@ -192,28 +198,33 @@ class GspPlant:
     def assemble(self, context, position, quaternion):
         """Sets every coordinate so that the chain is exactly closed at the platform pose, at
         rest. Raises ValueError if a leg would leave its stroke."""
-        from gsp_drake.kinematics import leg_vectors
-
-        legs = leg_vectors(self.geometry, position, quaternion)
-        r = np.linalg.norm(legs, axis=1)
+        r = self.set_pose(context, position, quaternion)
         low, high = self.geometry.stroke_limits
         if np.any(r < low) or np.any(r > high):
             raise ValueError(f"the pose needs leg lengths {np.round(r, 4)} m, outside the stroke "
                              f"{self.geometry.stroke_limits} m")
-        R_BL = leg_frame_rotations(self.geometry)
-        plant = self.plant
-        for i in range(6):
-            u_L = R_BL[i].T @ (legs[i] / r[i])
-            # Universal joint: R_FM = Rx(θ1) Ry(θ2), so the leg axis z_M in F is
-            # (sin θ2, -sin θ1 cos θ2, cos θ1 cos θ2).
-            theta2 = np.arcsin(np.clip(u_L[0], -1.0, 1.0))
-            theta1 = np.arctan2(-u_L[1], u_L[2])
-            self.universal[i].set_angles(context, [theta1, theta2])
-            self.prismatic[i].set_translation(context, r[i] - self.home_leg_lengths[i])
-        plant.SetFreeBodyPose(context, self.platform,
-                              RigidTransform(Quaternion(np.asarray(quaternion, float)),
-                                             np.asarray(position, float)))
-        plant.SetVelocities(context, np.zeros(plant.num_velocities()))
+        self.plant.SetVelocities(context, np.zeros(self.plant.num_velocities()))
+
+    def set_pose(self, context, position, quaternion):
+        """Sets the joint positions of the closed chain at the platform pose (velocities are
+        left alone); returns the leg lengths."""
+        from gsp_drake.kinematics import leg_vectors
+
+        legs = leg_vectors(self.geometry, position, quaternion)
+        r = np.linalg.norm(legs, axis=1)
+        u_L = np.einsum("kji,kj->ki", self._R_BL, legs / r[:, None])
+        # Universal joint: R_FM = Rx(θ1) Ry(θ2), so the leg axis z_M in F is
+        # (sin θ2, -sin θ1 cos θ2, cos θ1 cos θ2).
+        theta2 = np.arcsin(np.clip(u_L[:, 0], -1.0, 1.0))
+        theta1 = np.arctan2(-u_L[:, 1], u_L[:, 2])
+        q = self.plant.GetPositions(context)
+        q[self._universal_positions[:, 0]] = theta1
+        q[self._universal_positions[:, 1]] = theta2
+        q[self.prismatic_position_indices()] = r - self.home_leg_lengths
+        q[self._platform_positions] = np.concatenate([np.asarray(quaternion, float),
+                                                      np.asarray(position, float)])
+        self.plant.SetPositions(context, q)
+        return r
 
     def constraint_jacobian(self, context):
         """J_c (18, nv): the rate of the six loop-closure gaps p_WBi(leg) - p_WBi(platform)."""

@@ -6,9 +6,9 @@
 --cv runs K-fold cross-validation of the shared SVR hyper-parameters (gamma, C, epsilon) over a
 grid, scoring the RMS position error (mm) of the predicted pose on the held-out folds, and
 writes the table to models/initializers/svr_cross_validation.json. The defaults in
-gsp_drake.initializers.SvrParameters are the most accurate setting of that table whose fit
-stays within --fit-budget seconds per fold (so that training the default initializer stays
-under a minute).
+gsp_drake.initializers.SvrParameters are the most accurate setting of that table whose
+expected training time stays within --budget seconds (default 60 s, the time the default
+initializer may take to train); tests/test_initializers.py checks that they agree.
 """
 
 import argparse
@@ -64,25 +64,29 @@ def main():
     parser.add_argument("--cv", action="store_true", help="cross-validate the SVR grid first")
     parser.add_argument("--cv-samples", type=int, default=SvrParameters().samples)
     parser.add_argument("--folds", type=int, default=3)
-    parser.add_argument("--fit-budget", type=float, default=20.0,
-                        help="largest fit time (s) per fold a chosen setting may take")
+    parser.add_argument("--budget", type=float, default=60.0,
+                        help="largest expected training time (s) of the chosen setting")
     args = parser.parse_args()
     geometry, workspace = GspGeometry.default(), Workspace()
     if args.cv:
-        grid = list(itertools.product([0.005, 0.01, 0.02], [10.0, 100.0], [1e-3, 1e-2]))
+        grid = list(itertools.product([0.005, 0.01, 0.02], [10.0, 100.0, 300.0],
+                                      [1e-3, 1e-2]))
         grid += [(0.01, 1000.0, 1e-3)]
         rows = cross_validate(geometry, workspace, args.cv_samples, args.folds, grid)
-        # The most accurate setting whose fit fits the issue's training budget (60 s for the
-        # whole default initializer; a fold's fit runs on 1 - 1/folds of the samples).
-        affordable = [row for row in rows if row["fit_seconds_per_fold"] <= args.fit_budget]
+        # The most accurate setting whose full training is expected to fit the budget: libsvm's
+        # time grows about as n^2 and a fold trains on (folds - 1) / folds of the samples.
+        growth = (args.folds / (args.folds - 1)) ** 2
+        for row in rows:
+            row["expected_training_seconds"] = row["fit_seconds_per_fold"] * growth
+        affordable = [row for row in rows if row["expected_training_seconds"] <= args.budget]
         best = min(affordable or rows, key=lambda row: row["cv_rms_position_mm"])
         out = dict(samples=args.cv_samples, folds=args.folds, workspace=workspace.__dict__,
-                   best=best, table=rows)
+                   budget_seconds=args.budget, best=best, table=rows)
         SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
         (SHIPPED_DIR / "svr_cross_validation.json").write_text(json.dumps(out, indent=1) + "\n")
         print("best:", best)
     for cls in (SvrInitializer, MlpInitializer):
-        initializer = cls.train(geometry, workspace)
+        initializer = cls.train(geometry, workspace)  # with the defaults the table chose
         initializer.save(shipped_path(cls.name))
         print(f"{cls.name}: trained in {initializer.info['training_seconds']:.1f} s -> "
               f"{shipped_path(cls.name)}")

@@ -103,3 +103,22 @@ def test_default_initializers_are_shipped_for_the_default_geometry(geometry):
         loaded = {"svr": SvrInitializer, "mlp": MlpInitializer}[kind].load(shipped_path(kind))
         assert loaded.geometry == geometry
         assert loaded.workspace == Workspace()
+
+
+def test_default_svr_parameters_are_the_cross_validated_choice():
+    import json
+
+    from gsp_drake.initializers import SHIPPED_DIR
+
+    table = json.loads((SHIPPED_DIR / "svr_cross_validation.json").read_text())
+    best, defaults = table["best"], SvrParameters()
+    assert (best["gamma"], best["C"], best["epsilon"]) == (defaults.gamma, defaults.C,
+                                                           defaults.epsilon)
+    assert table["samples"] == defaults.samples
+    assert best["cv_rms_position_mm"] == min(
+        row["cv_rms_position_mm"] for row in table["table"]
+        if row["expected_training_seconds"] <= 60.0)
+    shipped = SvrInitializer.load(shipped_path("svr"))
+    assert shipped.info["parameters"] == {"gamma": defaults.gamma, "C": defaults.C,
+                                          "epsilon": defaults.epsilon,
+                                          "samples": defaults.samples}

@@ -2,11 +2,10 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
 
 from gsp_drake.kinematics import inverse_kinematics
 from gsp_drake.model import DEFAULT_SDF, make_plant, make_sdf
-from gsp_drake.workspace import rpy_quaternion
+from gsp_drake.model_checks import equilibrium_drift, simulate_driven_motion
 
 DRAKE_NS = "{http://drake.mit.edu}"
 
@@ -92,20 +91,6 @@ def test_assembly_refuses_a_pose_outside_the_stroke(built, geometry):
         gsp.assemble(pc, geometry.home_position + [0, 0, 0.5], [1, 0, 0, 0])
 
 
-def _simulate_with_forces(diagram, gsp, position, quaternion, forces_of_time, duration):
-    context, pc = _plant_context(diagram, gsp)
-    gsp.assemble(pc, position, quaternion)
-    port = gsp.plant.get_actuation_input_port()
-    simulator = Simulator(diagram, context)
-    simulator.Initialize()
-    worst = gsp.loop_closure_gaps(pc).max()
-    for t in np.arange(0.01, duration + 1e-9, 0.01):
-        port.FixValue(pc, forces_of_time(t))
-        simulator.AdvanceTo(t)
-        worst = max(worst, gsp.loop_closure_gaps(pc).max())
-    return pc, worst
-
-
 def test_static_equilibrium_forces_hold_the_platform(built, poses):
     diagram, gsp = built
     p, q = poses
@@ -113,46 +98,20 @@ def test_static_equilibrium_forces_hold_the_platform(built, poses):
     gsp.assemble(pc, p[5], q[5])
     f = gsp.static_equilibrium_forces(pc)
     assert np.all(np.isfinite(f)) and np.all(f > 0)
-    # The forces balance the platform's weight plus the legs' share of theirs.
-    pc, _ = _simulate_with_forces(diagram, gsp, p[5], q[5], lambda t: f, 1.0)
-    position, _ = gsp.platform_pose(pc)
-    assert np.linalg.norm(position - p[5]) < 1e-4
-    # Without them the platform falls: the test can fail.
-    pc, _ = _simulate_with_forces(diagram, gsp, p[5], q[5], lambda t: 0.9 * f, 0.2)
-    position, _ = gsp.platform_pose(pc)
-    assert np.linalg.norm(position - p[5]) > 1e-3
+    drift, gap = equilibrium_drift(diagram, gsp, p[5], q[5], duration=1.0)
+    assert drift < 1e-4 and gap < 1e-6
+    # With 10 % less the platform sinks: the check can fail.
+    drift, _ = equilibrium_drift(diagram, gsp, p[5], q[5], duration=0.2, scale=0.9)
+    assert drift > 1e-3
 
 
-def test_loop_stays_closed_under_leg_forces(built, geometry):
-    """2 s of a 0.8 Hz motion of a few cm and degrees, driven by leg forces (equilibrium
-    forces plus leg-space PD: the open-loop platform is unstable)."""
+def test_loop_stays_closed_under_leg_forces(built):
+    """2 s of a 0.8 Hz motion of a few cm and degrees, driven by leg forces."""
     diagram, gsp = built
-    context, pc = _plant_context(diagram, gsp)
-    gsp.assemble(pc, geometry.home_position, geometry.home_quaternion)
-    f0 = gsp.static_equilibrium_forces(pc)
-    w = 2 * np.pi * 0.8
-
-    def desired(t):
-        s = 1 - np.cos(w * t)
-        p = geometry.home_position + s * np.array([0.03, -0.02, 0.02])
-        return inverse_kinematics(geometry, p, rpy_quaternion(0.05 * s, -0.03 * s, 0.04 * s))
-
-    simulator = Simulator(diagram, context)
-    simulator.Initialize()
-    port = gsp.plant.get_actuation_input_port()
-    worst, moved = 0.0, 0.0
-    for k in range(1, 2001):
-        t = 1e-3 * k
-        r_dot_g = (desired(t + 1e-5) - desired(t - 1e-5)) / 2e-5
-        f = f0 + 2000 * (desired(t) - gsp.leg_lengths(pc)) + 60 * (r_dot_g -
-                                                                  gsp.leg_velocities(pc))
-        port.FixValue(pc, f)
-        simulator.AdvanceTo(t)
-        worst = max(worst, gsp.loop_closure_gaps(pc).max())
-        moved = max(moved, np.linalg.norm(gsp.platform_pose(pc)[0] - geometry.home_position))
-    assert moved > 0.05  # it did move (6 cm at the peak)
-    assert np.abs(desired(2.0) - gsp.leg_lengths(pc)).max() < 2e-3
-    assert worst < 1e-6
+    motion = simulate_driven_motion(diagram, gsp, duration=2.0)
+    assert motion.max_displacement_m > 0.05  # it did move (6 cm at the peak)
+    assert motion.final_leg_error_m < 2e-3
+    assert motion.max_loop_gap_m < 1e-6
 
 
 def test_custom_platform_builds_and_closes(other_geometry):

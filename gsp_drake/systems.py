@@ -1,0 +1,230 @@
+"""The LeafSystems of the closed loop (besides the controllers): leg sensors, the desired leg
+trajectory, the FK estimator, the leg-space dynamics model and the platform disturbance."""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from gsp_drake.dynamics import LegSpaceDynamics
+from gsp_drake.kinematics import ForwardKinematics, dual_quaternion
+
+
+def pack_dynamics(terms):
+    return np.concatenate([terms.A.ravel(), terms.B_rdot, terms.C])
+
+
+def unpack_dynamics(vector):
+    """(A0 (6, 6), B0 ṙ (6,), C0 (6,)) from the 48-vector of ``leg_space_dynamics``."""
+    return vector[:36].reshape(6, 6), vector[36:42], vector[42:]
+
+
+class LegSensors(LeafSystem):
+    """What leg encoders measure: r = r_home + q_prismatic and ṙ, from the plant state.
+
+    .. pydrake_system::
+
+        name: LegSensors
+        input_ports:
+        - plant_state
+        output_ports:
+        - leg_lengths
+        - leg_velocities
+    """
+
+    def __init__(self, gsp):
+        super().__init__()
+        plant = gsp.plant
+        nq = plant.num_positions()
+        self._q = gsp.prismatic_position_indices()
+        self._v = nq + gsp.prismatic_velocity_indices()
+        self._r_home = gsp.home_leg_lengths.copy()
+        self._state = self.DeclareVectorInputPort("plant_state", nq + plant.num_velocities())
+        self.DeclareVectorOutputPort("leg_lengths", 6, self._calc_lengths)
+        self.DeclareVectorOutputPort("leg_velocities", 6, self._calc_velocities)
+
+    def _calc_lengths(self, context, output):
+        output.SetFromVector(self._r_home + self._state.Eval(context)[self._q])
+
+    def _calc_velocities(self, context, output):
+        output.SetFromVector(self._state.Eval(context)[self._v])
+
+
+class DesiredLegTrajectory(LeafSystem):
+    """A ``PoseTrajectory`` through inverse kinematics: r_g, ṙ_g, r̈_g with exact derivatives.
+
+    .. pydrake_system::
+
+        name: DesiredLegTrajectory
+        output_ports:
+        - desired_leg_lengths
+        - desired_leg_velocities
+        - desired_leg_accelerations
+        - desired_pose
+    """
+
+    def __init__(self, trajectory):
+        super().__init__()
+        self.trajectory = trajectory
+        self._time, self._value = None, None
+        for k, name in enumerate(("desired_leg_lengths", "desired_leg_velocities",
+                                  "desired_leg_accelerations")):
+            self.DeclareVectorOutputPort(name, 6, self._make_calc(k),
+                                         prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort("desired_pose", 7, self._calc_pose,
+                                     prerequisites_of_calc={self.time_ticket()})
+
+    def _legs(self, t):
+        # A pure function of time, memoised: the three ports share one evaluation.
+        if t != self._time:
+            self._time, self._value = t, self.trajectory.legs(t)
+        return self._value
+
+    def _make_calc(self, k):
+        def calc(context, output):
+            output.SetFromVector(self._legs(context.get_time())[k])
+        return calc
+
+    def _calc_pose(self, context, output):
+        from pydrake.math import RotationMatrix
+
+        p, R, *_ = self.trajectory.pose(context.get_time())
+        output.SetFromVector(np.concatenate([p, RotationMatrix(R).ToQuaternion().wxyz()]))
+
+
+class FkEstimator(LeafSystem):
+    """Measured leg lengths -> estimated platform pose, by ``ForwardKinematics``.
+
+    ``mode="svr"`` is the paper's (a fresh SVR guess every step); ``mode="warm"`` starts from
+    the last estimate and falls back to the SVR guess when that does not converge. The warm
+    start is only a guess: every estimate is the converged solution for the current leg
+    lengths (residual <= 1e-10 m), so the output is a function of the input alone and the
+    guess is kept outside the Context (reset at initialization). ``pose_estimate`` is
+    (p, quaternion w-x-y-z); ``fk_status`` is (converged, iterations, residual, used_fallback).
+    A solve that does not converge raises RuntimeError naming the time: no pose is made up.
+
+    .. pydrake_system::
+
+        name: FkEstimator
+        input_ports:
+        - leg_lengths
+        output_ports:
+        - pose_estimate
+        - fk_status
+    """
+
+    def __init__(self, geometry, mode="warm", initializer="svr"):
+        super().__init__()
+        if mode not in ("svr", "warm"):
+            raise ValueError(f"FK estimator mode must be 'svr' or 'warm', got {mode!r}")
+        self.mode = mode
+        self.fk = ForwardKinematics(geometry, initializer)
+        self._home = dual_quaternion(geometry.home_position, geometry.home_quaternion)
+        self._guess = None
+        self._r = self.DeclareVectorInputPort("leg_lengths", 6)
+        self._solution = self.DeclareCacheEntry(
+            "fk_solution", ValueProducer(allocate=lambda: AbstractValue.Make((None, 0.0)),
+                                         calc=self._solve),
+            prerequisites_of_calc={self._r.ticket()})
+        self.DeclareVectorOutputPort("pose_estimate", 7, self._calc_pose,
+                                     prerequisites_of_calc={self._solution.ticket()})
+        self.DeclareVectorOutputPort("fk_status", 4, self._calc_status,
+                                     prerequisites_of_calc={self._solution.ticket()})
+        self.DeclareInitializationPublishEvent(self._reset)
+
+    def _reset(self, context):
+        self._guess = None
+
+    def _solve(self, context, value):
+        r = self._r.Eval(context)
+        fallback = 0.0
+        result = None
+        if self.mode == "warm" and self._guess is not None:
+            result = self.fk.solve(r, initial_guess=self._guess)
+            if not result.converged:
+                result, fallback = None, 1.0
+        if result is None:
+            result = self.fk.solve(r)
+        if not result.converged:
+            raise RuntimeError(
+                f"FK estimator: no pose for the measured leg lengths {np.round(r, 6)} m at "
+                f"t = {context.get_time():.4f} s (residual {result.residual:.3g} m)")
+        self._guess = dual_quaternion(result.position, result.quaternion)
+        value.set_value((result, fallback))
+
+    def _calc_pose(self, context, output):
+        result, _ = self._solution.Eval(context)
+        output.SetFromVector(np.concatenate([result.position, result.quaternion]))
+
+    def _calc_status(self, context, output):
+        result, fallback = self._solution.Eval(context)
+        output.SetFromVector([1.0, float(result.iterations), float(result.residual), fallback])
+
+
+class LegSpaceDynamicsSystem(LeafSystem):
+    """The controllers' nominal model A0, B0 ṙ, C0 at the estimated pose and measured leg
+    velocities, from a control-model plant of the nominal ``geometry``.
+
+    .. pydrake_system::
+
+        name: LegSpaceDynamicsSystem
+        input_ports:
+        - pose_estimate
+        - leg_velocities
+        output_ports:
+        - leg_space_dynamics
+    """
+
+    def __init__(self, geometry):
+        super().__init__()
+        self.model = LegSpaceDynamics(geometry)
+        self._pose = self.DeclareVectorInputPort("pose_estimate", 7)
+        self._r_dot = self.DeclareVectorInputPort("leg_velocities", 6)
+        self.DeclareVectorOutputPort("leg_space_dynamics", 48, self._calc)
+
+    def _calc(self, context, output):
+        pose = self._pose.Eval(context)
+        output.SetFromVector(pack_dynamics(self.model.evaluate(pose[:3], pose[3:],
+                                                               self._r_dot.Eval(context))))
+
+
+class PlatformDisturbance(LeafSystem):
+    """An external force/torque on the platform (at its origin, world frame): ``force`` and
+    ``torque`` until ``step_time``, then ``step_force`` and ``step_torque``.
+
+    .. pydrake_system::
+
+        name: PlatformDisturbance
+        output_ports:
+        - spatial_forces
+        - disturbance
+    """
+
+    def __init__(self, gsp, force, torque, step_time=None, step_force=None, step_torque=None):
+        super().__init__()
+        self._body = gsp.platform.index()
+        self._before = np.concatenate([torque, force]).astype(float)
+        self._after = (np.concatenate([step_torque, step_force]).astype(float)
+                       if step_time is not None else self._before)
+        self._step_time = np.inf if step_time is None else float(step_time)
+        self.DeclareAbstractOutputPort(
+            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_forces, prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort("disturbance", 6, self._calc_vector,
+                                     prerequisites_of_calc={self.time_ticket()})
+
+    def value(self, t):
+        """(torque, force) on the platform at t, world frame."""
+        return self._after if t >= self._step_time else self._before
+
+    def _calc_forces(self, context, output):
+        wrench = self.value(context.get_time())
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self._body
+        applied.p_BoBq_B = np.zeros(3)
+        applied.F_Bq_W = SpatialForce(wrench[:3], wrench[3:])
+        output.set_value([applied])
+
+    def _calc_vector(self, context, output):
+        output.SetFromVector(self.value(context.get_time()))
