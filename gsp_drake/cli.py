@@ -1,8 +1,12 @@
 """The ``gsp-drake`` command line."""
 
 import argparse
+import json
 import sys
+import time
 from pathlib import Path
+
+import numpy as np
 
 
 def _fk_benchmark(args):
@@ -14,6 +18,57 @@ def _fk_benchmark(args):
     out = fk_study.write_outputs(study, args.out)
     print(fk_study.format_table(study))
     print(f"wrote {out / 'fk_study.json'}, {out / 'fk_study.png'}, {out / 'fk_study.txt'}")
+
+
+def _simulate(args):
+    from gsp_drake import plots, study
+    from gsp_drake.scenarios import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    controller = _controller(args.controller)
+    out = Path(args.out)
+    print(f"simulating {scenario.name} with {args.controller} ({scenario.duration} s) ...")
+    metrics, signals = study.run_case(scenario, controller)
+    name = f"{scenario.name}_{args.controller}"
+    study.save_run(out, name, metrics, signals)
+    plots.plot_run(signals, out / f"{name}.png", f"{scenario.name}: {args.controller}")
+    print(json.dumps(metrics, indent=1))
+    print(f"wrote {out / (name + '.json')}, {out / (name + '.npz')}, {out / (name + '.png')}")
+
+
+def _reproduce(args):
+    from gsp_drake import fk_study, plots, study
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    metrics, signals = {}, {}
+    for case in study.CASES:
+        metrics[case], signals[case] = {}, {}
+        for name in study.CONTROLLER_ORDER:
+            m, s = study.run_case(case, name)
+            metrics[case][name], signals[case][name] = m, s
+            print(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} "
+                  f"avg error {np.mean(m['average_tracking_error_m']):.2e} m, effort "
+                  f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s",
+                  flush=True)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    study.write_tables(metrics, out)
+    plots.write_figures(signals, out, study.LABELS)
+    print(f"[{time.perf_counter() - start:6.1f} s] Case 4: forward kinematics ({args.fk_points} "
+          "points) ...", flush=True)
+    fk = fk_study.run_study(points=args.fk_points, scipy_points=min(args.fk_points, 500),
+                            log=lambda *_: None)
+    fk_study.write_outputs(fk, out)
+    print(fk_study.format_table(fk))
+    print(f"[{time.perf_counter() - start:6.1f} s] wrote {out}/metrics.json, tables.md, "
+          "tables.csv, fig05..fig14 PNGs, fk_study.*")
+
+
+def _controller(name):
+    from gsp_drake.controllers import make_controller
+
+    return make_controller(name)
 
 
 def _generate_model(args):
@@ -43,6 +98,18 @@ def build_parser():
     fk.add_argument("--seed", type=int, default=1)
     fk.add_argument("--out", default="results")
     fk.set_defaults(run=_fk_benchmark)
+    sim = sub.add_parser("simulate", help="run one scenario with one controller")
+    sim.add_argument("--scenario", required=True,
+                     help="vertical_lift | complex_trajectory | disturbance_step | a YAML file")
+    sim.add_argument("--controller", required=True,
+                     help="pd | adaptive_pid | linear_smc | finite_time_smc | "
+                          "finite_time_smc_sat")
+    sim.add_argument("--out", default="results")
+    sim.set_defaults(run=_simulate)
+    rep = sub.add_parser("reproduce", help="Cases 1-3 with all five controllers, and Case 4")
+    rep.add_argument("--out", default="results")
+    rep.add_argument("--fk-points", type=_positive_int, default=2000)
+    rep.set_defaults(run=_reproduce)
     gen = sub.add_parser("generate-model", help="write the SDF model generated from a geometry")
     gen.add_argument("--geometry", help="geometry YAML (default: models/gsp_table1.yaml)")
     gen.add_argument("--out", help="SDF path (default: models/gough_stewart.sdf)")
@@ -54,7 +121,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         args.run(args)
-    except ValueError as error:
+    except (ValueError, RuntimeError) as error:
         print(f"gsp-drake: error: {error}", file=sys.stderr)
         return 2
     return 0

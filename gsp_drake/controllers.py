@@ -37,6 +37,8 @@ class LegController(LeafSystem):
         - leg_forces
     """
 
+    uses_model = True  # False: the Diagram may leave out the FK estimator and the model
+
     def __init__(self):
         super().__init__()
         self._inputs = [self.DeclareVectorInputPort(name, 6) for name in INPUTS]
@@ -85,6 +87,8 @@ class PdParameters:
 class PdController(LegController):
     """f = -K_p e1 - K_d e2 (no gravity compensation, as in the paper)."""
 
+    uses_model = False
+
     def __init__(self, parameters=None):
         self.parameters = parameters or PdParameters()
         _check_nonnegative(kp=self.parameters.kp, kd=self.parameters.kd)
@@ -103,6 +107,8 @@ class LinearSmcParameters:
 
 class LinearSmcController(LegController):
     """Linear sliding mode: s = e2 + k1 e1, f = -k2 e2 - k3 sign(s)."""
+
+    uses_model = False
 
     def __init__(self, parameters=None):
         self.parameters = parameters or LinearSmcParameters()
@@ -133,6 +139,8 @@ class AdaptivePidController(LegController):
     The integral and the gains are discrete state (24 = 4 x 6), updated every ``period`` by
     forward Euler.
     """
+
+    uses_model = False
 
     def __init__(self, parameters=None, period=1e-3):
         self.parameters = parameters or AdaptivePidParameters()

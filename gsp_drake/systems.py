@@ -76,9 +76,9 @@ class DesiredLegTrajectory(LeafSystem):
                                      prerequisites_of_calc={self.time_ticket()})
 
     def _legs(self, t):
-        # A pure function of time, memoised: the three ports share one evaluation.
+        # A pure function of time, memoised: the four ports share one evaluation.
         if t != self._time:
-            self._time, self._value = t, self.trajectory.legs(t)
+            self._time, self._value = t, self.trajectory.evaluate(t)
         return self._value
 
     def _make_calc(self, k):
@@ -87,10 +87,8 @@ class DesiredLegTrajectory(LeafSystem):
         return calc
 
     def _calc_pose(self, context, output):
-        from pydrake.math import RotationMatrix
-
-        p, R, *_ = self.trajectory.pose(context.get_time())
-        output.SetFromVector(np.concatenate([p, RotationMatrix(R).ToQuaternion().wxyz()]))
+        _, _, _, p, q = self._legs(context.get_time())
+        output.SetFromVector(np.concatenate([p, q]))
 
 
 class FkEstimator(LeafSystem):
@@ -208,6 +206,8 @@ class PlatformDisturbance(LeafSystem):
         self._after = (np.concatenate([step_torque, step_force]).astype(float)
                        if step_time is not None else self._before)
         self._step_time = np.inf if step_time is None else float(step_time)
+        self._applied_before = self._applied(self._before)
+        self._applied_after = self._applied(self._after)
         self.DeclareAbstractOutputPort(
             "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_forces, prerequisites_of_calc={self.time_ticket()})
@@ -218,13 +218,17 @@ class PlatformDisturbance(LeafSystem):
         """(torque, force) on the platform at t, world frame."""
         return self._after if t >= self._step_time else self._before
 
-    def _calc_forces(self, context, output):
-        wrench = self.value(context.get_time())
+    def _applied(self, wrench):
         applied = ExternallyAppliedSpatialForce()
         applied.body_index = self._body
         applied.p_BoBq_B = np.zeros(3)
         applied.F_Bq_W = SpatialForce(wrench[:3], wrench[3:])
-        output.set_value([applied])
+        return [applied]
+
+    def _calc_forces(self, context, output):
+        t = context.get_time()
+        output.set_value(self._applied_after if t >= self._step_time else
+                         self._applied_before)
 
     def _calc_vector(self, context, output):
         output.SetFromVector(self.value(context.get_time()))

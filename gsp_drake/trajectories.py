@@ -7,8 +7,10 @@ derivatives.
 """
 
 import dataclasses
+import math
 
 import numpy as np
+from numba import njit
 
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -92,14 +94,119 @@ def _axis_rotation(axis, angle):
     return R, dR, ddR
 
 
+_KINDS = {"constant": 0, "sine": 1, "ramp": 2}
+
+
+@njit(cache=True)
+def _legs_kernel(t, terms, home, base, platform):
+    """Compiled ``PoseTrajectory.legs`` + quaternion: (r, ṙ, r̈, p, quaternion)."""
+    ch = np.zeros((3, 6))
+    for m in range(terms.shape[0]):
+        kind, k, a, f, phase, start, duration = terms[m]
+        k = int(k)
+        if kind == 0:
+            ch[0, k] += a
+        elif kind == 1:
+            w = 2.0 * math.pi * f
+            arg = w * t + phase
+            ch[0, k] += a * math.sin(arg)
+            ch[1, k] += a * w * math.cos(arg)
+            ch[2, k] -= a * w * w * math.sin(arg)
+        else:
+            u = (t - start) / duration
+            if u >= 1.0:
+                ch[0, k] += a
+            elif u > 0.0:
+                ch[0, k] += a * u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+                ch[1, k] += a * 30.0 * u * u * (1.0 - u) ** 2 / duration
+                ch[2, k] += a * 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (duration * duration)
+    mats = np.zeros((3, 3, 3, 3))  # [factor, derivative order, 3, 3]: Rx(roll), Ry, Rz
+    for axis in range(3):
+        angle, rate, acc = ch[0, 3 + axis], ch[1, 3 + axis], ch[2, 3 + axis]
+        c, s = math.cos(angle), math.sin(angle)
+        i, j = (1, 2) if axis == 0 else ((2, 0) if axis == 1 else (0, 1))
+        R = mats[axis, 0]
+        for d in range(3):
+            R[d, d] = 1.0
+        R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+        D = np.zeros((3, 3))
+        D[i, i], D[i, j], D[j, i], D[j, j] = -s, -c, c, -s
+        DD = np.zeros((3, 3))
+        DD[i, i], DD[i, j], DD[j, i], DD[j, j] = -c, s, -s, -c
+        mats[axis, 1] = D * rate
+        mats[axis, 2] = DD * rate * rate + D * acc
+    C, B, A = mats[0], mats[1], mats[2]
+    R = A[0] @ B[0] @ C[0]
+    R1 = A[1] @ B[0] @ C[0] + A[0] @ B[1] @ C[0] + A[0] @ B[0] @ C[1]
+    R2 = (A[2] @ B[0] @ C[0] + A[0] @ B[2] @ C[0] + A[0] @ B[0] @ C[2]
+          + 2.0 * (A[1] @ B[1] @ C[0] + A[1] @ B[0] @ C[1] + A[0] @ B[1] @ C[1]))
+    p = home + ch[0, :3]
+    r = np.empty(6)
+    r1 = np.empty(6)
+    r2 = np.empty(6)
+    for n in range(6):
+        b = platform[n]
+        leg = p + R @ b - base[n]
+        leg1 = ch[1, :3] + R1 @ b
+        leg2 = ch[2, :3] + R2 @ b
+        length = math.sqrt(leg @ leg)
+        rate = (leg @ leg1) / length
+        r[n] = length
+        r1[n] = rate
+        r2[n] = (leg1 @ leg1 + leg @ leg2 - rate * rate) / length
+    # Quaternion of R (Shepperd), w >= 0.
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    q = np.empty(4)
+    if tr > 0.0:
+        S = math.sqrt(tr + 1.0) * 2.0
+        q[0] = 0.25 * S
+        q[1] = (R[2, 1] - R[1, 2]) / S
+        q[2] = (R[0, 2] - R[2, 0]) / S
+        q[3] = (R[1, 0] - R[0, 1]) / S
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        S = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2.0
+        q[0] = (R[2, 1] - R[1, 2]) / S
+        q[1] = 0.25 * S
+        q[2] = (R[0, 1] + R[1, 0]) / S
+        q[3] = (R[0, 2] + R[2, 0]) / S
+    elif R[1, 1] > R[2, 2]:
+        S = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2.0
+        q[0] = (R[0, 2] - R[2, 0]) / S
+        q[1] = (R[0, 1] + R[1, 0]) / S
+        q[2] = 0.25 * S
+        q[3] = (R[1, 2] + R[2, 1]) / S
+    else:
+        S = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2.0
+        q[0] = (R[1, 0] - R[0, 1]) / S
+        q[1] = (R[0, 2] + R[2, 0]) / S
+        q[2] = (R[1, 2] + R[2, 1]) / S
+        q[3] = 0.25 * S
+    if q[0] < 0.0:
+        q = -q
+    return r, r1, r2, p, q
+
+
 class PoseTrajectory:
-    """p_BoPo_B(t) and R_BP(t) with their first and second time derivatives."""
+    """p_BoPo_B(t) and R_BP(t) with their first and second time derivatives.
+
+    ``pose`` and ``legs`` are the readable numpy reference; ``evaluate`` is the compiled
+    equivalent the simulation calls every step (a test checks they agree)."""
 
     def __init__(self, geometry, config):
         config.validate()
         self.geometry = geometry
         self.config = config
         self._terms = [getattr(config, c) for c in CHANNELS]
+        rows = [[_KINDS[term.kind], k, term.amplitude, term.frequency, term.phase, term.start,
+                 term.duration] for k, terms in enumerate(self._terms) for term in terms]
+        self._packed = np.array(rows, dtype=float).reshape(-1, 7)
+        self._home = np.array(geometry.home_position)
+        self._base = np.ascontiguousarray(geometry.base_points)
+        self._platform = np.ascontiguousarray(geometry.platform_points)
+
+    def evaluate(self, t):
+        """(r_g, ṙ_g, r̈_g, p, quaternion w-x-y-z) at t, compiled."""
+        return _legs_kernel(float(t), self._packed, self._home, self._base, self._platform)
 
     def channels(self, t):
         """(value, rate, acceleration), each (6,), of the six channels at t."""

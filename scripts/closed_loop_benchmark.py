@@ -1,0 +1,38 @@
+"""Closed-loop speed: the proposed controller with the FK estimator and the dynamics model in
+the loop against PD without FK, on Case 2 (2 s at 1 ms), medians of several runs in one process
+(one Diagram per controller, rebuilt contexts per run).
+
+    python scripts/closed_loop_benchmark.py [--repeats 5]
+"""
+
+import argparse
+
+import numpy as np
+
+from gsp_drake.scenarios import load_scenario
+from gsp_drake.station import build_station, simulate
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--scenario", default="complex_trajectory")
+    args = parser.parse_args()
+    scenario = load_scenario(args.scenario)
+    walls = {}
+    for name in ("pd", "finite_time_smc"):
+        station = build_station(scenario, name)
+        simulate(station)  # warm-up: compiled kernels, caches
+        walls[name] = [simulate(station).wall_time_s for _ in range(args.repeats)]
+    for name, values in walls.items():
+        median = float(np.median(values))
+        print(f"{name:<16} AdvanceTo median {median:.3f} s for {scenario.duration} s simulated: "
+              f"{scenario.duration / median:.2f}x real time (runs: "
+              f"{', '.join(f'{v:.3f}' for v in values)})")
+    ratio = np.median(walls["finite_time_smc"]) / np.median(walls["pd"])
+    print(f"finite_time_smc (FK + model) / pd (no FK): {ratio:.2f}x the wall time")
+
+
+if __name__ == "__main__":
+    main()

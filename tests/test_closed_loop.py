@@ -1,0 +1,191 @@
+"""The closed loop on Simulator outputs: the paper's shapes that reproduce here, the plumbing,
+and the refusals. (Shapes that do not reproduce are documented in the README, not asserted.)"""
+
+import numpy as np
+import pytest
+
+from gsp_drake.cli import main
+from gsp_drake.controllers import LegController
+from gsp_drake.scenarios import load_scenario, scenario_names
+from gsp_drake.station import build_station, simulate
+from gsp_drake.study import run_case
+from gsp_drake.systems import FkEstimator
+
+ALL = ("pd", "adaptive_pid", "linear_smc", "finite_time_smc", "finite_time_smc_sat")
+
+
+@pytest.fixture(scope="module")
+def complex_runs():
+    return {name: run_case("complex_trajectory", name) for name in ALL}
+
+
+@pytest.fixture(scope="module")
+def disturbance_runs():
+    return {name: run_case("disturbance_step", name)
+            for name in ("pd", "adaptive_pid", "linear_smc")}
+
+
+def _avg(metrics):
+    return float(np.mean(metrics["average_tracking_error_m"]))
+
+
+def _convergence(metrics):
+    return float(np.median([c if c is not None else 2000
+                            for c in metrics["convergence_time_steps"]]))
+
+
+def test_runs_are_physical(complex_runs):
+    for name, (metrics, signals) in complex_runs.items():
+        assert metrics["simulated_time_s"] == pytest.approx(2.0)
+        assert signals["leg_forces"].shape == (2001, 6)
+        assert np.all(np.isfinite(signals["leg_forces"]))
+        assert metrics["max_loop_closure_violation_m"] < 1e-5, name
+        if name.startswith("finite_time"):
+            assert metrics["max_fk_position_error_m"] < 1e-5
+            assert metrics["fk_iterations_median"] <= 2  # warm start in the loop
+        else:
+            assert metrics["max_fk_position_error_m"] is None  # no FK in a model-free loop
+
+
+def test_sliding_modes_track_ten_times_closer_than_pd_and_apid(complex_runs):
+    worst_classic = min(_avg(complex_runs["pd"][0]), _avg(complex_runs["adaptive_pid"][0]))
+    assert worst_classic > 1e-3  # PD without gravity compensation: millimetres
+    for name in ("linear_smc", "finite_time_smc", "finite_time_smc_sat"):
+        assert _avg(complex_runs[name][0]) < worst_classic / 10, name
+
+
+def test_pd_and_apid_converge_first(complex_runs):
+    fastest_smc = min(_convergence(complex_runs[n][0]) for n in ("linear_smc",
+                                                                  "finite_time_smc"))
+    for name in ("pd", "adaptive_pid"):
+        assert _convergence(complex_runs[name][0]) < fastest_smc, name
+
+
+def test_lsm_effort_is_its_switching_gain_squared(complex_runs):
+    # The paper's LSM effort (~1.8e3 N² s a leg over 2 s) is k3² · 2 s: ours too.
+    effort = np.array(complex_runs["linear_smc"][0]["control_effort_N2s"])
+    np.testing.assert_allclose(effort, 30.0 ** 2 * 2.0, rtol=0.05)
+
+
+def test_adaptive_pid_gains_adapt(complex_runs):
+    _, signals = complex_runs["adaptive_pid"]
+    _, pd_signals = complex_runs["pd"]
+    # Same start, different forces once the gains have moved.
+    assert np.abs(signals["leg_forces"][500] - pd_signals["leg_forces"][500]).max() > 0.1
+
+
+def test_pd_and_apid_degrade_under_the_step_lsm_does_not(complex_runs, disturbance_runs):
+    for name in ("pd", "adaptive_pid"):
+        assert _avg(disturbance_runs[name][0]) > 2 * _avg(complex_runs[name][0]), name
+    assert _avg(disturbance_runs["linear_smc"][0]) < 1e-3
+    _, signals = disturbance_runs["pd"]
+    before, after = signals["disturbance"][999], signals["disturbance"][1001]
+    np.testing.assert_allclose(before, [0, 0, 0, 0, 0, 10])
+    np.testing.assert_allclose(after, [0, 0, 10, 0, 0, 100])
+
+
+class _NanAfter(LegController):
+    """A user's controller: PD until t = 0.05 s, then NaN."""
+
+    uses_model = False
+
+    def forces(self, context, e1, e2):
+        f = -500.0 * e1 - 10.0 * e2
+        return f if context.get_time() < 0.05 else f * np.nan
+
+
+def test_a_users_controller_swaps_in_and_a_nan_force_stops_the_run():
+    scenario = load_scenario("vertical_lift")
+    with pytest.raises(RuntimeError, match=r"leg_forces are not finite at t = 0\.05"):
+        simulate(build_station(scenario, _NanAfter()))
+
+
+def test_fk_estimator_modes_agree_and_unreachable_lengths_stop(geometry, poses):
+    from gsp_drake.kinematics import inverse_kinematics
+
+    p, q = poses
+    warm, cold = FkEstimator(geometry, mode="warm"), FkEstimator(geometry, mode="svr")
+    contexts = [warm.CreateDefaultContext(), cold.CreateDefaultContext()]
+    track = p[0] + np.linspace(0, 1, 50)[:, None] * np.array([1e-3, -5e-4, 2e-4])
+    for k in range(50):
+        r = inverse_kinematics(geometry, track[k], q[0])
+        out = []
+        for system, context in zip((warm, cold), contexts):
+            system.get_input_port().FixValue(context, r)
+            out.append((system.GetOutputPort("pose_estimate").Eval(context),
+                        system.GetOutputPort("fk_status").Eval(context)))
+        np.testing.assert_allclose(out[0][0][:3], track[k], atol=1e-10)
+        np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-10)
+        if k > 0:
+            assert out[0][1][1] <= 2
+    warm.get_input_port().FixValue(contexts[0], np.array([0.2, 3.0, 0.2, 3.0, 0.2, 3.0]))
+    with pytest.raises(RuntimeError, match="no pose for the measured leg lengths"):
+        warm.GetOutputPort("pose_estimate").Eval(contexts[0])
+
+
+def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
+    assert scenario_names() == ["complex_trajectory", "disturbance_step", "vertical_lift"]
+    for name in scenario_names():
+        assert load_scenario(name).duration == 2.0
+    with pytest.raises(ValueError, match="unknown scenario"):
+        load_scenario("hover")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("duration: 2.0\nwind: 3\n")
+    with pytest.raises(ValueError, match="malformed scenario file"):
+        load_scenario(bad)
+    bad.write_text("duration: -1.0\n")
+    with pytest.raises(ValueError, match="duration must be positive"):
+        load_scenario(bad)
+    bad.write_text("trajectory:\n  x:\n    - {kind: square, amplitude: 0.1}\n")
+    with pytest.raises(ValueError, match=r"trajectory.x\[0\]: kind"):
+        load_scenario(bad)
+    bad.write_text("disturbance:\n  force: [0, 0]\n")
+    with pytest.raises(ValueError, match="disturbance.force must be 3"):
+        load_scenario(bad)
+
+
+def test_cli_refuses_bad_names_before_running(tmp_path, capsys):
+    assert main(["simulate", "--scenario", "hover", "--controller", "pd",
+                 "--out", str(tmp_path)]) == 2
+    assert "unknown scenario" in capsys.readouterr().err
+    assert main(["simulate", "--scenario", "vertical_lift", "--controller", "mpc",
+                 "--out", str(tmp_path)]) == 2
+    assert "unknown controller" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_cli_simulate_writes_metrics_signals_and_plot(tmp_path):
+    assert main(["simulate", "--scenario", "vertical_lift", "--controller", "linear_smc",
+                 "--out", str(tmp_path)]) == 0
+    stem = tmp_path / "vertical_lift_linear_smc"
+    import json
+
+    metrics = json.loads(stem.with_suffix(".json").read_text())
+    assert len(metrics["average_tracking_error_m"]) == 6
+    with np.load(stem.with_suffix(".npz"), allow_pickle=False) as data:
+        assert data["leg_forces"].shape == (2001, 6)
+    assert stem.with_suffix(".png").stat().st_size > 10_000
+
+
+def test_reproduce_writes_metrics_tables_and_figures(tmp_path):
+    import json
+
+    assert main(["reproduce", "--out", str(tmp_path), "--fk-points", "40"]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics) == {"vertical_lift", "complex_trajectory", "disturbance_step"}
+    for case in metrics.values():
+        assert set(case) == set(ALL)
+        for row in case.values():
+            for key in ("average_tracking_error_m", "convergence_time_steps",
+                        "control_effort_N2s", "force_total_variation_N",
+                        "peak_tracking_error_final_1s_m"):
+                assert len(row[key]) == 6
+            for key in ("max_loop_closure_violation_m", "max_fk_position_error_m",
+                        "sim_wall_time_s", "simulated_time_s"):
+                assert key in row
+    table = (tmp_path / "tables.md").read_text()
+    assert "| Prop SM |" in table and "0.0105" in table  # ours beside the paper's
+    assert (tmp_path / "tables.csv").read_text().count("paper") == 12
+    for k in range(5, 15):
+        assert len(list(tmp_path.glob(f"fig{k:02d}_*.png"))) == 1
+    assert (tmp_path / "fk_study.json").exists()
