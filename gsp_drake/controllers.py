@@ -10,6 +10,7 @@ Errors: e1 = r - r_g, e2 = ṙ - ṙ_g.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -58,7 +59,11 @@ class LegController(LeafSystem):
 
     def _calc_forces(self, context, output):
         e1, e2 = self.errors(context)
-        output.SetFromVector(self.forces(context, e1, e2))
+        f = self.forces(context, e1, e2)
+        if not math.isfinite(f.sum()):
+            raise RuntimeError(f"{type(self).__name__}: the controller's leg_forces are not "
+                               f"finite at t = {context.get_time():.4f} s: {f}")
+        output.SetFromVector(f)
 
     def forces(self, context, e1, e2):
         raise NotImplementedError

@@ -22,9 +22,9 @@ from gsp_drake.model import add_gsp
 from gsp_drake.systems import (
     DesiredLegTrajectory,
     FkEstimator,
-    LegSensors,
     LegSpaceDynamicsSystem,
     PlatformDisturbance,
+    make_leg_sensors,
 )
 from gsp_drake.trajectories import PoseTrajectory
 
@@ -65,7 +65,7 @@ def build_station(scenario, controller, geometry=None, with_estimator=None):
     builder = DiagramBuilder()
     gsp = add_gsp(builder, geometry, time_step=scenario.time_step)
     plant = gsp.plant
-    sensors = builder.AddNamedSystem("leg_sensors", LegSensors(gsp))
+    sensors = builder.AddSystem(make_leg_sensors(gsp))
     builder.Connect(plant.get_state_output_port(), sensors.get_input_port())
     trajectory = builder.AddNamedSystem(
         "desired_trajectory", DesiredLegTrajectory(PoseTrajectory(geometry,
@@ -150,23 +150,17 @@ def simulate(station, context=None):
     plant_context = gsp.plant.GetMyMutableContextFromRoot(context)
     gsp.assemble(plant_context, gsp.geometry.home_position, gsp.geometry.home_quaternion)
     simulator = Simulator(diagram, context)
-    controller = station.controller
-    force_port = controller.GetOutputPort("leg_forces")
-    controller_context = controller.GetMyContextFromRoot(context)
     checks = {"step": 0}
 
     def monitor(root_context):
+        # Every 10 steps: the loop-closure gap (non-finite forces are caught where they are
+        # computed, in LegController).
         checks["step"] += 1
-        t = root_context.get_time()
-        f = force_port.Eval(controller_context)
-        if not np.all(np.isfinite(f)):
-            raise RuntimeError(f"the controller's leg_forces are not finite at t = {t:.4f} s: "
-                               f"{f}")
         if checks["step"] % 10 == 0:
             gap = gsp.loop_closure_gaps(plant_context).max()
-            if gap > LOOP_GAP_LIMIT_M:
-                raise RuntimeError(f"the loop-closure gap reached {gap:.3g} m at t = {t:.4f} s:"
-                                   " the simulation diverged")
+            if not gap <= LOOP_GAP_LIMIT_M:
+                raise RuntimeError(f"the loop-closure gap reached {gap:.3g} m at t = "
+                                   f"{root_context.get_time():.4f} s: the simulation diverged")
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)

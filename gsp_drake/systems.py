@@ -1,11 +1,12 @@
-"""The LeafSystems of the closed loop (besides the controllers): leg sensors, the desired leg
+"""The systems of the closed loop besides the controllers: leg sensors, the desired leg
 trajectory, the FK estimator, the leg-space dynamics model and the platform disturbance."""
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from gsp_drake.dynamics import LegSpaceDynamics
 from gsp_drake.kinematics import ForwardKinematics, dual_quaternion
@@ -20,35 +21,40 @@ def unpack_dynamics(vector):
     return vector[:36].reshape(6, 6), vector[36:42], vector[42:]
 
 
-class LegSensors(LeafSystem):
-    """What leg encoders measure: r = r_home + q_prismatic and ṙ, from the plant state.
+def make_leg_sensors(gsp):
+    """What leg encoders measure: r = r_home + q_prismatic and ṙ, from the plant state, as a
+    Diagram of Drake primitives (so the 1 kHz loop spends no Python on it).
 
     .. pydrake_system::
 
-        name: LegSensors
+        name: leg_sensors
         input_ports:
         - plant_state
         output_ports:
         - leg_lengths
         - leg_velocities
     """
-
-    def __init__(self, gsp):
-        super().__init__()
-        plant = gsp.plant
-        nq = plant.num_positions()
-        self._q = gsp.prismatic_position_indices()
-        self._v = nq + gsp.prismatic_velocity_indices()
-        self._r_home = gsp.home_leg_lengths.copy()
-        self._state = self.DeclareVectorInputPort("plant_state", nq + plant.num_velocities())
-        self.DeclareVectorOutputPort("leg_lengths", 6, self._calc_lengths)
-        self.DeclareVectorOutputPort("leg_velocities", 6, self._calc_velocities)
-
-    def _calc_lengths(self, context, output):
-        output.SetFromVector(self._r_home + self._state.Eval(context)[self._q])
-
-    def _calc_velocities(self, context, output):
-        output.SetFromVector(self._state.Eval(context)[self._v])
+    plant = gsp.plant
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    select_q = np.zeros((6, nq + nv))
+    select_q[np.arange(6), gsp.prismatic_position_indices()] = 1.0
+    select_v = np.zeros((6, nq + nv))
+    select_v[np.arange(6), nq + gsp.prismatic_velocity_indices()] = 1.0
+    builder = DiagramBuilder()
+    extension = builder.AddNamedSystem("prismatic_positions", MatrixGain(select_q))
+    velocity = builder.AddNamedSystem("prismatic_velocities", MatrixGain(select_v))
+    home = builder.AddNamedSystem("home_leg_lengths",
+                                  ConstantVectorSource(gsp.home_leg_lengths.copy()))
+    lengths = builder.AddNamedSystem("add_home", Adder(2, 6))
+    builder.Connect(extension.get_output_port(), lengths.get_input_port(0))
+    builder.Connect(home.get_output_port(), lengths.get_input_port(1))
+    builder.ExportInput(extension.get_input_port(), "plant_state")
+    builder.ConnectInput("plant_state", velocity.get_input_port())
+    builder.ExportOutput(lengths.get_output_port(), "leg_lengths")
+    builder.ExportOutput(velocity.get_output_port(), "leg_velocities")
+    diagram = builder.Build()
+    diagram.set_name("leg_sensors")
+    return diagram
 
 
 class DesiredLegTrajectory(LeafSystem):
