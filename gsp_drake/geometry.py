@@ -28,27 +28,17 @@ _SCALARS = (
 )
 
 
-@dataclasses.dataclass
-class _GeometryFile:
-    """Schema of a geometry YAML file (see models/gsp_table1.yaml)."""
-
-    base_points: np.ndarray = None
-    platform_points: np.ndarray = None
-    home_position: np.ndarray = None
-    platform_mass: float = None
-    platform_inertia: np.ndarray = None
-    leg_section_mass: float = None
-    leg_section_com_offset: float = None
-    leg_section_inertia: np.ndarray = None
-    leg_section_length: float = None
-    stroke_limits: np.ndarray = None
-    max_leg_force: float = None
+def _geometry_file_schema():
+    """The YAML schema of a geometry file: GspGeometry's fields, each optional."""
+    return dataclasses.make_dataclass("GeometryFile", [
+        (f.name, np.ndarray if f.name in _ARRAY_SHAPES else float, None)
+        for f in dataclasses.fields(GspGeometry)])
 
 
 def _read_geometry_file(path):
     path = Path(path)
     try:
-        loaded = yaml_load_typed(schema=_GeometryFile, filename=str(path))
+        loaded = yaml_load_typed(schema=_geometry_file_schema(), filename=str(path))
     except (RuntimeError, OSError) as error:
         raise ValueError(f"cannot read the geometry file {path}: {error}") from None
     return {k: v for k, v in dataclasses.asdict(loaded).items() if v is not None}
