@@ -15,6 +15,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from gsp_drake.dynamics import solve_small
 from gsp_drake.systems import unpack_dynamics
 
 INPUTS = ("leg_lengths", "leg_velocities", "desired_leg_lengths", "desired_leg_velocities",
@@ -248,7 +249,7 @@ class FiniteTimeSmcController(LegController):
         s = one_plus ** ratio * atan + h * signed_power(e2, ratio)
         M = (1.0 / (ratio * h)) * one_plus ** (ratio - 1.0) * (1.0 + 2.0 * ratio * e1 * atan) \
             * signed_power(e2, 2.0 - ratio)
-        G = -np.linalg.solve(A0, B0_rdot + C0) - r_ddot_g
+        G = -solve_small(A0, B0_rdot + C0) - r_ddot_g
         lam_s = h * np.abs(e2) ** (ratio - 1.0) * s
         if p.switching == "sign":
             switch = np.sign(lam_s)

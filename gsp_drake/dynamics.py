@@ -20,6 +20,13 @@ from gsp_drake.model import add_gsp
 
 
 @njit(cache=True)
+def solve_small(A, b):
+    """np.linalg.solve, compiled: for the few small systems solved every control step, where
+    numpy's wrapper costs more than the solve."""
+    return np.linalg.solve(A, b)
+
+
+@njit(cache=True)
 def _cross(a, b):
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])
@@ -151,10 +158,10 @@ class LegSpaceDynamics:
         # v = S ṙ solves [J_c; P] v = [0; ṙ]; then S and w in one solve with seven columns.
         rhs_v = np.zeros(self.nv)
         rhs_v[18:] = r_dot
-        v = np.linalg.solve(self._A, rhs_v)
+        v = solve_small(self._A, rhs_v)
         self._rhs[:18, 6] = -_bias_kernel(v, r_dot, u, r, x_F, y_M, pb, self._universal_v,
                                           self._omega_v[0])
-        Sw = np.linalg.solve(self._A, self._rhs)
+        Sw = solve_small(self._A, self._rhs)
         S, w = Sw[:, :6], Sw[:, 6]
         q = self._q
         q[self._universal_q[:, 0]] = theta[:, 0]

@@ -125,7 +125,8 @@ class FkResult:
     ``position`` and ``quaternion`` are NaN wherever ``converged`` is False: a solve that did not
     reach the leg lengths gives no pose. ``residual`` is max_i |r_i(pose) - r_i| (m) at the final
     iterate, ``iterations`` the LM steps taken, ``initial_guess`` the dual quaternion it started
-    from.
+    from, ``dual_quaternion`` the solution's (NaN where not converged): pass it as the next
+    solve's ``initial_guess`` to warm-start.
     """
 
     position: np.ndarray
@@ -134,6 +135,7 @@ class FkResult:
     iterations: np.ndarray
     residual: np.ndarray
     initial_guess: np.ndarray
+    dual_quaternion: np.ndarray = None  # the solution's unit dual quaternion (a warm start)
 
 
 class LevenbergMarquardt:
@@ -210,15 +212,18 @@ class ForwardKinematics:
             if rho0.shape != r.shape[:-1] + (8,) or not math.isfinite(rho0.sum()):
                 raise ValueError(f"initial_guess must be finite with shape "
                                  f"{r.shape[:-1] + (8,)}, got {rho0.shape}")
-        _, pose, residual, iterations = self.lm.solve(r, rho0)
+        rho, pose, residual, iterations = self.lm.solve(r, rho0)
         if single:
             if residual <= self.tolerance:
                 return FkResult(position=pose[:3], quaternion=pose[3:], converged=True,
-                                iterations=iterations, residual=residual, initial_guess=rho0)
+                                iterations=iterations, residual=residual, initial_guess=rho0,
+                                dual_quaternion=rho)
             return FkResult(position=np.full(3, np.nan), quaternion=np.full(4, np.nan),
                             converged=False, iterations=iterations, residual=residual,
-                            initial_guess=rho0)
+                            initial_guess=rho0, dual_quaternion=np.full(8, np.nan))
         converged = residual <= self.tolerance
         pose[~converged] = np.nan
+        rho[~converged] = np.nan
         return FkResult(position=pose[:, :3], quaternion=pose[:, 3:], converged=converged,
-                        iterations=iterations, residual=residual, initial_guess=rho0)
+                        iterations=iterations, residual=residual, initial_guess=rho0,
+                        dual_quaternion=rho)

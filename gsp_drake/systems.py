@@ -9,7 +9,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from gsp_drake.dynamics import LegSpaceDynamics
-from gsp_drake.kinematics import ForwardKinematics, dual_quaternion
+from gsp_drake.kinematics import ForwardKinematics
 
 
 def pack_dynamics(terms):
@@ -124,7 +124,6 @@ class FkEstimator(LeafSystem):
             raise ValueError(f"FK estimator mode must be 'svr' or 'warm', got {mode!r}")
         self.mode = mode
         self.fk = ForwardKinematics(geometry, initializer)
-        self._home = dual_quaternion(geometry.home_position, geometry.home_quaternion)
         self._guess = None
         self._r = self.DeclareVectorInputPort("leg_lengths", 6)
         self._solution = self.DeclareCacheEntry(
@@ -154,7 +153,7 @@ class FkEstimator(LeafSystem):
             raise RuntimeError(
                 f"FK estimator: no pose for the measured leg lengths {np.round(r, 6)} m at "
                 f"t = {context.get_time():.4f} s (residual {result.residual:.3g} m)")
-        self._guess = dual_quaternion(result.position, result.quaternion)
+        self._guess = result.dual_quaternion
         value.set_value((result, fallback))
 
     def _calc_pose(self, context, output):
