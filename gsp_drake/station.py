@@ -1,8 +1,8 @@
 """The closed-loop Diagram: plant, leg sensors, desired leg trajectory, FK estimator,
 leg-space dynamics model, controller, disturbance and loggers; and running it.
 
-    plant --state--> LegSensors --r, ṙ--> controller --leg_forces--> plant
-    LegSensors --r--> FkEstimator --pose_estimate--> LegSpaceDynamicsSystem --> controller
+    plant --state--> leg_sensors --r, ṙ--> controller --leg_forces--> plant
+    leg_sensors --r--> FkEstimator --pose_estimate--> LegSpaceDynamicsSystem --> controller
     DesiredLegTrajectory --r_g, ṙ_g, r̈_g--> controller
     PlatformDisturbance --spatial_forces--> plant
 """
@@ -14,7 +14,7 @@ import numpy as np
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from gsp_drake.controllers import INPUTS, LegController, make_controller
 from gsp_drake.geometry import GspGeometry
@@ -46,11 +46,10 @@ class Station:
 def build_station(scenario, controller, geometry=None, with_estimator=None):
     """The Diagram of ``scenario`` with ``controller`` (a name or a ``LegController``).
 
-    The estimator and model are built when the controller uses them (``with_estimator`` forces
-    either way; without it, ``leg_space_dynamics`` is fed zeros and must not be used).
+    The FK estimator and the model are built when the controller's ``uses_model`` says so
+    (``with_estimator=True`` adds them anyway, e.g. to log the estimate under PD); without
+    them ``leg_space_dynamics`` is fed zeros.
     """
-    from pydrake.systems.primitives import ConstantVectorSource
-
     geometry = geometry or GspGeometry.default()
     if isinstance(controller, str):
         name = controller
@@ -59,9 +58,10 @@ def build_station(scenario, controller, geometry=None, with_estimator=None):
         name = type(controller).__name__
     if not isinstance(controller, LegController):
         raise ValueError(f"controller must be a LegController or a name, got {controller!r}")
-    uses_model = getattr(controller, "uses_model", None)
     if with_estimator is None:
-        with_estimator = bool(uses_model) if uses_model is not None else True
+        with_estimator = controller.uses_model
+    elif controller.uses_model and not with_estimator:
+        raise ValueError(f"{name} uses the dynamics model: it needs the FK estimator")
     builder = DiagramBuilder()
     gsp = add_gsp(builder, geometry, time_step=scenario.time_step)
     plant = gsp.plant

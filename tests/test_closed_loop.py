@@ -189,3 +189,10 @@ def test_reproduce_writes_metrics_tables_and_figures(tmp_path):
     for k in range(5, 15):
         assert len(list(tmp_path.glob(f"fig{k:02d}_*.png"))) == 1
     assert (tmp_path / "fk_study.json").exists()
+
+
+def test_a_model_based_controller_needs_the_estimator():
+    with pytest.raises(ValueError, match="needs the FK estimator"):
+        build_station(load_scenario("vertical_lift"), "finite_time_smc", with_estimator=False)
+    station = build_station(load_scenario("vertical_lift"), "pd", with_estimator=True)
+    assert "pose_estimate" in station.loggers
