@@ -13,7 +13,7 @@ import time
 import numpy as np
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from gsp_drake.controllers import INPUTS, LegController, make_controller
@@ -23,6 +23,7 @@ from gsp_drake.systems import (
     DesiredLegTrajectory,
     FkEstimator,
     LegSpaceDynamicsSystem,
+    LoopClosureWatchdog,
     PlatformDisturbance,
     make_leg_sensors,
 )
@@ -97,6 +98,9 @@ def build_station(scenario, controller, geometry=None, with_estimator=None):
         gsp, d.force, d.torque, d.step_time, d.step_force, d.step_torque))
     builder.Connect(disturbance.GetOutputPort("spatial_forces"),
                     plant.get_applied_spatial_force_input_port())
+    watchdog = builder.AddNamedSystem("loop_closure_watchdog",
+                                      LoopClosureWatchdog(gsp, limit=LOOP_GAP_LIMIT_M))
+    builder.Connect(plant.get_body_poses_output_port(), watchdog.get_input_port())
     h = scenario.time_step
     loggers = {
         "leg_lengths": sensors.GetOutputPort("leg_lengths"),
@@ -142,7 +146,8 @@ class Run:
 
 def simulate(station, context=None):
     """Runs the scenario from the home pose at rest; raises RuntimeError naming the time and
-    the signal if the run diverges (FK failure, non-finite force, loop gap > 1 mm)."""
+    the signal if the run diverges (FK failure, non-finite force: where they are computed; loop
+    gap > 1 mm: ``LoopClosureWatchdog``, every 10 ms)."""
     scenario, gsp = station.scenario, station.gsp
     diagram = station.diagram
     context = context or diagram.CreateDefaultContext()
@@ -150,20 +155,6 @@ def simulate(station, context=None):
     plant_context = gsp.plant.GetMyMutableContextFromRoot(context)
     gsp.assemble(plant_context, gsp.geometry.home_position, gsp.geometry.home_quaternion)
     simulator = Simulator(diagram, context)
-    checks = {"step": 0}
-
-    def monitor(root_context):
-        # Every 10 steps: the loop-closure gap (non-finite forces are caught where they are
-        # computed, in LegController).
-        checks["step"] += 1
-        if checks["step"] % 10 == 0:
-            gap = gsp.loop_closure_gaps(plant_context).max()
-            if not gap <= LOOP_GAP_LIMIT_M:
-                raise RuntimeError(f"the loop-closure gap reached {gap:.3g} m at t = "
-                                   f"{root_context.get_time():.4f} s: the simulation diverged")
-        return EventStatus.Succeeded()
-
-    simulator.set_monitor(monitor)
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(scenario.duration)

@@ -196,3 +196,20 @@ def test_a_model_based_controller_needs_the_estimator():
         build_station(load_scenario("vertical_lift"), "finite_time_smc", with_estimator=False)
     station = build_station(load_scenario("vertical_lift"), "pd", with_estimator=True)
     assert "pose_estimate" in station.loggers
+
+
+def test_an_open_loop_chain_stops_the_run():
+    from pydrake.math import RigidTransform
+    from pydrake.systems.analysis import Simulator
+
+    station = build_station(load_scenario("vertical_lift"), "pd")
+    context = station.diagram.CreateDefaultContext()
+    gsp = station.gsp
+    pc = gsp.plant.GetMyMutableContextFromRoot(context)
+    gsp.assemble(pc, gsp.geometry.home_position, gsp.geometry.home_quaternion)
+    gsp.plant.SetFreeBodyPose(pc, gsp.platform,
+                              RigidTransform(gsp.geometry.home_position + [0.0, 0.0, 0.01]))
+    simulator = Simulator(station.diagram, context)
+    with pytest.raises(RuntimeError, match=r"loop-closure gap reached .* at t = 0\.0000 s"):
+        simulator.Initialize()
+        simulator.AdvanceTo(0.05)
