@@ -183,16 +183,23 @@ class GspPlant:
 
     def ball_points(self, context):
         """p_WBi (6, 3) as carried by the legs (upper_i origins) and by the platform."""
-        X_WP = self.plant.EvalBodyPoseInWorld(context, self.platform)
-        on_legs = np.array([self.plant.EvalBodyPoseInWorld(context, b).translation()
-                            for b in self.upper])
-        on_platform = (X_WP.rotation().matrix() @ self.geometry.platform_points.T).T + \
+        return self.ball_points_from_poses(
+            {int(b.index()): self.plant.EvalBodyPoseInWorld(context, b)
+             for b in (self.platform, *self.upper)})
+
+    def ball_points_from_poses(self, X_WB):
+        """``ball_points`` from body poses indexed by body index (e.g. the plant's body-poses
+        output port)."""
+        X_WP = X_WB[int(self.platform.index())]
+        on_legs = np.array([X_WB[int(b.index())].translation() for b in self.upper])
+        on_platform = self.geometry.platform_points @ X_WP.rotation().matrix().T + \
             X_WP.translation()
         return on_legs, on_platform
 
-    def loop_closure_gaps(self, context):
-        """|p_WBi(leg) - p_WBi(platform)| (6,), m."""
-        on_legs, on_platform = self.ball_points(context)
+    def loop_closure_gaps(self, context, X_WB=None):
+        """|p_WBi(leg) - p_WBi(platform)| (6,), m; from ``X_WB`` (body poses by index) if given."""
+        on_legs, on_platform = (self.ball_points(context) if X_WB is None else
+                                self.ball_points_from_poses(X_WB))
         return np.linalg.norm(on_legs - on_platform, axis=1)
 
     def assemble(self, context, position, quaternion):

@@ -253,23 +253,14 @@ class LoopClosureWatchdog(LeafSystem):
     def __init__(self, gsp, limit=1e-3, period=0.01):
         super().__init__()
         self.limit = float(limit)
-        self._upper = [int(b.index()) for b in gsp.upper]
-        self._platform = int(gsp.platform.index())
-        self._p_PoBi_P = gsp.geometry.platform_points.copy()
+        self._gsp = gsp
         self._poses = self.DeclareAbstractInputPort("body_poses",
                                                     gsp.plant.get_body_poses_output_port()
                                                     .Allocate())
         self.DeclarePeriodicPublishEvent(period, 0.0, self._check)
 
-    def gaps(self, context):
-        poses = self._poses.Eval(context)
-        X_WP = poses[self._platform]
-        on_platform = self._p_PoBi_P @ X_WP.rotation().matrix().T + X_WP.translation()
-        on_legs = np.array([poses[i].translation() for i in self._upper])
-        return np.linalg.norm(on_legs - on_platform, axis=1)
-
     def _check(self, context):
-        gap = self.gaps(context).max()
+        gap = self._gsp.loop_closure_gaps(None, self._poses.Eval(context)).max()
         if not gap <= self.limit:
             raise RuntimeError(f"the loop-closure gap reached {gap:.3g} m at t = "
                                f"{context.get_time():.4f} s: the simulation diverged")
