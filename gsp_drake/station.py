@@ -44,6 +44,17 @@ class Station:
     scenario: object
 
 
+def check_within_stroke(trajectory, scenario):
+    """ValueError if the desired leg lengths leave the stroke at any step of the scenario."""
+    low, high = trajectory.geometry.stroke_limits
+    for t in np.arange(0.0, scenario.duration + 0.5 * scenario.time_step, scenario.time_step):
+        r = trajectory.evaluate(t)[0]
+        if r.min() < low or r.max() > high:
+            raise ValueError(f"scenario {scenario.name}: the desired leg lengths leave the stroke "
+                             f"{trajectory.geometry.stroke_limits} m at t = {t:.3f} s "
+                             f"({np.round(r, 4)} m)")
+
+
 def build_station(scenario, controller, geometry=None, with_estimator=None):
     """The Diagram of ``scenario`` with ``controller`` (a name or a ``LegController``).
 
@@ -63,14 +74,15 @@ def build_station(scenario, controller, geometry=None, with_estimator=None):
         with_estimator = controller.uses_model
     elif controller.uses_model and not with_estimator:
         raise ValueError(f"{name} uses the dynamics model: it needs the FK estimator")
+    desired = PoseTrajectory(geometry, scenario.trajectory)
+    check_within_stroke(desired, scenario)
     builder = DiagramBuilder()
     gsp = add_gsp(builder, geometry, time_step=scenario.time_step)
     plant = gsp.plant
     sensors = builder.AddSystem(make_leg_sensors(gsp))
     builder.Connect(plant.get_state_output_port(), sensors.get_input_port())
     trajectory = builder.AddNamedSystem(
-        "desired_trajectory", DesiredLegTrajectory(PoseTrajectory(geometry,
-                                                                  scenario.trajectory)))
+        "desired_trajectory", DesiredLegTrajectory(desired))
     builder.AddNamedSystem("controller", controller)
     builder.Connect(sensors.GetOutputPort("leg_lengths"),
                     controller.GetInputPort("leg_lengths"))

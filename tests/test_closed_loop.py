@@ -142,6 +142,10 @@ def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
     bad.write_text("disturbance:\n  force: [0, 0]\n")
     with pytest.raises(ValueError, match="disturbance.force must be 3"):
         load_scenario(bad)
+    bad.write_text("trajectory:\n  z:\n    - {kind: ramp, amplitude: 0.5, start: 0.5, "
+                   "duration: 1.0}\n")
+    with pytest.raises(ValueError, match="leave the stroke .* at t = 1.0"):
+        build_station(load_scenario(bad), "pd")
 
 
 def test_cli_refuses_bad_names_before_running(tmp_path, capsys):
