@@ -8,75 +8,66 @@ from pathlib import Path
 
 import numpy as np
 
+from gsp_drake.control.registry import CONTROLLERS, controller_names, make_controller
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.model.sdf import default_sdf_path, write_sdf
+from gsp_drake.simulation.scenarios import load_scenario, scenario_names
+from gsp_drake.study import cases, fk_report, fk_study, plots, tables
+from gsp_drake.study.paper import CASES
+
 
 def _fk_benchmark(args):
-    from gsp_drake import fk_study
-
     print(f"Case 4: forward kinematics over {args.points} random workspace poses")
     study = fk_study.run_study(points=args.points, seed=args.seed,
                                scipy_points=args.scipy_points)
-    out = fk_study.write_outputs(study, args.out)
-    print(fk_study.format_table(study))
+    out = fk_report.write_outputs(study, args.out)
+    print(fk_report.format_table(study))
     print(f"wrote {out / 'fk_study.json'}, {out / 'fk_study.png'}, {out / 'fk_study.txt'}")
 
 
 def _simulate(args):
-    from gsp_drake import plots, study
-    from gsp_drake.scenarios import load_scenario
-
     scenario = load_scenario(args.scenario)
-    controller = _controller(args.controller)
+    controller = make_controller(args.controller)
     out = Path(args.out)
     print(f"simulating {scenario.name} with {args.controller} ({scenario.duration} s) ...")
-    metrics, signals = study.run_case(scenario, controller)
+    metrics, signals = cases.run_case(scenario, controller)
     name = f"{scenario.name}_{args.controller}"
-    study.save_run(out, name, metrics, signals)
+    cases.save_run(out, name, metrics, signals)
     plots.plot_run(signals, out / f"{name}.png", f"{scenario.name}: {args.controller}")
     print(json.dumps(metrics, indent=1))
     print(f"wrote {out / (name + '.json')}, {out / (name + '.npz')}, {out / (name + '.png')}")
 
 
 def _reproduce(args):
-    from gsp_drake import fk_study, plots, study
-
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     metrics, signals = {}, {}
-    for case in study.CASES:
+    for case in CASES:
         metrics[case], signals[case] = {}, {}
-        for name in study.CONTROLLER_ORDER:
-            m, s = study.run_case(case, name)
+        for name in CONTROLLERS:
+            m, s = cases.run_case(case, name)
             metrics[case][name], signals[case][name] = m, s
             print(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} "
                   f"avg error {np.mean(m['average_tracking_error_m']):.2e} m, effort "
                   f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s",
                   flush=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
-    study.write_tables(metrics, out)
-    plots.write_figures(signals, out, study.LABELS)
+    tables.write_tables(metrics, out)
+    plots.write_figures(signals, out)
     print(f"[{time.perf_counter() - start:6.1f} s] Case 4: forward kinematics ({args.fk_points} "
           "points) ...", flush=True)
     fk = fk_study.run_study(points=args.fk_points, scipy_points=min(args.fk_points, 500),
                             log=lambda *_: None)
-    fk_study.write_outputs(fk, out)
-    print(fk_study.format_table(fk))
+    fk_report.write_outputs(fk, out)
+    print(fk_report.format_table(fk))
     print(f"[{time.perf_counter() - start:6.1f} s] wrote {out}/metrics.json, tables.md, "
           "tables.csv, fig05..fig14 PNGs, fk_study.*")
 
 
-def _controller(name):
-    from gsp_drake.controllers import make_controller
-
-    return make_controller(name)
-
-
 def _generate_model(args):
-    from gsp_drake.geometry import GspGeometry
-    from gsp_drake.model import DEFAULT_SDF, write_sdf
-
     geometry = GspGeometry.from_yaml(args.geometry) if args.geometry else GspGeometry.default()
-    out = Path(args.out) if args.out else DEFAULT_SDF
+    out = Path(args.out) if args.out else default_sdf_path()
     write_sdf(geometry, out)
     print(f"wrote {out}")
 
@@ -100,10 +91,8 @@ def build_parser():
     fk.set_defaults(run=_fk_benchmark)
     sim = sub.add_parser("simulate", help="run one scenario with one controller")
     sim.add_argument("--scenario", required=True,
-                     help="vertical_lift | complex_trajectory | disturbance_step | a YAML file")
-    sim.add_argument("--controller", required=True,
-                     help="pd | adaptive_pid | linear_smc | finite_time_smc | "
-                          "finite_time_smc_sat")
+                     help=f"{' | '.join(scenario_names())} | a scenario YAML file")
+    sim.add_argument("--controller", required=True, choices=controller_names())
     sim.add_argument("--out", default="results")
     sim.set_defaults(run=_simulate)
     rep = sub.add_parser("reproduce", help="Cases 1-3 with all five controllers, and Case 4")
@@ -118,7 +107,10 @@ def build_parser():
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as stop:  # argparse's refusal (status 2) or --help (0)
+        return stop.code
     try:
         args.run(args)
     except (ValueError, RuntimeError) as error:

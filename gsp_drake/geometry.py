@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-TABLE1_YAML = MODELS_DIR / "gsp_table1.yaml"
+from gsp_drake.resources import model_file
+
+TABLE1_YAML = "gsp_table1.yaml"
 
 _ARRAY_SHAPES = {
     "base_points": (6, 3),
@@ -49,8 +50,13 @@ _TABLE1_CACHE = {}
 
 def _table1():
     if not _TABLE1_CACHE:
-        _TABLE1_CACHE.update(_read_geometry_file(TABLE1_YAML))
+        _TABLE1_CACHE.update(_read_geometry_file(model_file(TABLE1_YAML)))
     return _TABLE1_CACHE
+
+
+def _table1_field(name):
+    """A field whose default is the Table 1 value (models/gsp_table1.yaml)."""
+    return dataclasses.field(default_factory=lambda: _table1()[name])
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -64,23 +70,21 @@ class GspGeometry:
     stored read-only, in metres, kilograms and newtons.
     """
 
-    base_points: np.ndarray = None
-    platform_points: np.ndarray = None
-    home_position: np.ndarray = None
-    platform_mass: float = None
-    platform_inertia: np.ndarray = None
-    leg_section_mass: float = None
-    leg_section_com_offset: float = None
-    leg_section_inertia: np.ndarray = None
-    leg_section_length: float = None
-    stroke_limits: np.ndarray = None
-    max_leg_force: float = None
+    base_points: np.ndarray = _table1_field("base_points")
+    platform_points: np.ndarray = _table1_field("platform_points")
+    home_position: np.ndarray = _table1_field("home_position")
+    platform_mass: float = _table1_field("platform_mass")
+    platform_inertia: np.ndarray = _table1_field("platform_inertia")
+    leg_section_mass: float = _table1_field("leg_section_mass")
+    leg_section_com_offset: float = _table1_field("leg_section_com_offset")
+    leg_section_inertia: np.ndarray = _table1_field("leg_section_inertia")
+    leg_section_length: float = _table1_field("leg_section_length")
+    stroke_limits: np.ndarray = _table1_field("stroke_limits")
+    max_leg_force: float = _table1_field("max_leg_force")
 
     def __post_init__(self):
-        defaults = _table1()
         for name, shape in _ARRAY_SHAPES.items():
             value = getattr(self, name)
-            value = defaults[name] if value is None else value
             try:
                 array = np.array(value, dtype=float)
             except (TypeError, ValueError):
@@ -93,7 +97,6 @@ class GspGeometry:
             object.__setattr__(self, name, array)
         for name in _SCALARS:
             value = getattr(self, name)
-            value = defaults[name] if value is None else value
             try:
                 value = float(value)
             except (TypeError, ValueError):
@@ -133,6 +136,17 @@ class GspGeometry:
     def from_yaml(cls, path):
         """Loads a geometry file; fields it leaves out take the Table 1 values."""
         return cls(**_read_geometry_file(path))
+
+    def with_mass_scale(self, scale):
+        """The same platform with every mass and rotational inertia (platform and leg
+        sections) times ``scale``: the simulated plant of a mass-mismatch scenario."""
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"mass scale must be positive and finite, got {scale}")
+        return dataclasses.replace(
+            self, platform_mass=scale * self.platform_mass,
+            platform_inertia=scale * self.platform_inertia,
+            leg_section_mass=scale * self.leg_section_mass,
+            leg_section_inertia=scale * self.leg_section_inertia)
 
     @property
     def home_quaternion(self):

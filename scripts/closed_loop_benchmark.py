@@ -9,11 +9,11 @@ import argparse
 import time
 
 import numpy as np
+from gsp_drake.station import build_station, simulate
 from pydrake.systems.analysis import Simulator
 
 from gsp_drake.model import make_plant
-from gsp_drake.scenarios import load_scenario
-from gsp_drake.station import build_station, simulate
+from gsp_drake.simulation.scenarios import load_scenario
 
 
 def plant_alone(duration):

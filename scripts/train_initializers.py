@@ -21,7 +21,8 @@ from sklearn.model_selection import KFold
 from sklearn.svm import SVR
 
 from gsp_drake.geometry import GspGeometry
-from gsp_drake.initializers import (
+from gsp_drake.kinematics import Workspace, pose_from_dual_quaternion
+from gsp_drake.kinematics.initializers import (
     SHIPPED_DIR,
     MlpInitializer,
     SvrInitializer,
@@ -29,8 +30,6 @@ from gsp_drake.initializers import (
     shipped_path,
     training_data,
 )
-from gsp_drake.kinematics import pose_from_dual_quaternion
-from gsp_drake.workspace import Workspace
 
 
 def cross_validate(geometry, workspace, samples, folds, grid, seed=0):

@@ -2,11 +2,24 @@ import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+import importlib.util  # noqa: E402
+from pathlib import Path  # noqa: E402
+
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from gsp_drake.geometry import GspGeometry  # noqa: E402
-from gsp_drake.workspace import Workspace, sample_poses  # noqa: E402
+from gsp_drake.kinematics import Workspace, sample_poses  # noqa: E402
+
+SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+
+
+def load_script(name):
+    """A module of scripts/ (e.g. the model checks the README's figures come from)."""
+    spec = importlib.util.spec_from_file_location(f"gsp_scripts_{name}", SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(scope="session")

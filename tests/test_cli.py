@@ -2,11 +2,10 @@ import json
 import subprocess
 import sys
 
-import pytest
-
 from gsp_drake.cli import main
-from gsp_drake.geometry import TABLE1_YAML, GspGeometry
+from gsp_drake.geometry import GspGeometry
 from gsp_drake.model import make_sdf
+from gsp_drake.resources import model_file
 
 
 def test_fk_benchmark_writes_the_study(tmp_path, capsys):
@@ -29,14 +28,13 @@ def test_fk_benchmark_writes_the_study(tmp_path, capsys):
 
 def test_generate_model(tmp_path):
     out = tmp_path / "model.sdf"
-    assert main(["generate-model", "--geometry", str(TABLE1_YAML), "--out", str(out)]) == 0
+    table1 = str(model_file("gsp_table1.yaml"))
+    assert main(["generate-model", "--geometry", table1, "--out", str(out)]) == 0
     assert out.read_text() == make_sdf(GspGeometry.default())
 
 
 def test_bad_arguments_are_refused(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["fk-benchmark", "--points", "0"])
-    assert exit_info.value.code == 2
+    assert main(["fk-benchmark", "--points", "0"]) == 2
     assert "positive integer" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
     bad.write_text("base_points: 3\n")

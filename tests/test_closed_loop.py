@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 
 from gsp_drake.cli import main
-from gsp_drake.controllers import LegController
-from gsp_drake.scenarios import load_scenario, scenario_names
-from gsp_drake.station import build_station, simulate
-from gsp_drake.study import run_case
-from gsp_drake.systems import FkEstimator
+from gsp_drake.control import LegController, controller_names
+from gsp_drake.simulation import build_closed_loop, simulate
+from gsp_drake.simulation.estimator import FkEstimator
+from gsp_drake.simulation.scenarios import load_scenario, scenario_names
+from gsp_drake.study.cases import run_case
 
-ALL = ("pd", "adaptive_pid", "linear_smc", "finite_time_smc", "finite_time_smc_sat")
+ALL = tuple(controller_names())
 
 
 @pytest.fixture(scope="module")
@@ -97,27 +97,35 @@ class _NanAfter(LegController):
 def test_a_users_controller_swaps_in_and_a_nan_force_stops_the_run():
     scenario = load_scenario("vertical_lift")
     with pytest.raises(RuntimeError, match=r"leg_forces are not finite at t = 0\.05"):
-        simulate(build_station(scenario, _NanAfter()))
+        simulate(build_closed_loop(scenario, _NanAfter()))
 
 
 def test_fk_estimator_modes_agree_and_unreachable_lengths_stop(geometry, poses):
-    from gsp_drake.kinematics import inverse_kinematics
+    from gsp_drake.kinematics import dual_quaternion, inverse_kinematics
 
     p, q = poses
-    warm, cold = FkEstimator(geometry, mode="warm"), FkEstimator(geometry, mode="svr")
+    warm = FkEstimator(geometry, period=1e-3, mode="warm")
+    cold = FkEstimator(geometry, period=1e-3, mode="svr")
     contexts = [warm.CreateDefaultContext(), cold.CreateDefaultContext()]
     track = p[0] + np.linspace(0, 1, 50)[:, None] * np.array([1e-3, -5e-4, 2e-4])
     for k in range(50):
         r = inverse_kinematics(geometry, track[k], q[0])
         out = []
         for system, context in zip((warm, cold), contexts):
-            system.get_input_port().FixValue(context, r)
-            out.append((system.GetOutputPort("pose_estimate").Eval(context),
-                        system.GetOutputPort("fk_status").Eval(context)))
+            system.leg_lengths_input.FixValue(context, r)
+            out.append((system.pose_estimate_output.Eval(context),
+                        system.fk_status_output.Eval(context)))
         np.testing.assert_allclose(out[0][0][:3], track[k], atol=1e-10)
         np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-10)
         if k > 0:
-            assert out[0][1][1] <= 2
+            assert out[0][1][1] <= 2  # warm started from the stored solution
+        # The warm start is the estimator's discrete state, stored by its periodic update.
+        contexts[0].SetDiscreteState(warm.EvalUniquePeriodicDiscreteUpdate(contexts[0]))
+        stored = contexts[0].get_discrete_state_vector().CopyToVector()
+        assert stored[8] == 1.0
+        expected = dual_quaternion(track[k], q[0])
+        expected *= np.sign(expected[0])
+        np.testing.assert_allclose(stored[:8], expected, atol=1e-9)
     warm.get_input_port().FixValue(contexts[0], np.array([0.2, 3.0, 0.2, 3.0, 0.2, 3.0]))
     with pytest.raises(RuntimeError, match="no pose for the measured leg lengths"):
         warm.GetOutputPort("pose_estimate").Eval(contexts[0])
@@ -145,7 +153,7 @@ def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
     bad.write_text("trajectory:\n  z:\n    - {kind: ramp, amplitude: 0.5, start: 0.5, "
                    "duration: 1.0}\n")
     with pytest.raises(ValueError, match="leave the stroke .* at t = 1.0"):
-        build_station(load_scenario(bad), "pd")
+        build_closed_loop(load_scenario(bad), "pd")
 
 
 def test_cli_refuses_bad_names_before_running(tmp_path, capsys):
@@ -154,7 +162,7 @@ def test_cli_refuses_bad_names_before_running(tmp_path, capsys):
     assert "unknown scenario" in capsys.readouterr().err
     assert main(["simulate", "--scenario", "vertical_lift", "--controller", "mpc",
                  "--out", str(tmp_path)]) == 2
-    assert "unknown controller" in capsys.readouterr().err
+    assert "invalid choice: 'mpc'" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
 
 
@@ -197,23 +205,22 @@ def test_reproduce_writes_metrics_tables_and_figures(tmp_path):
 
 def test_a_model_based_controller_needs_the_estimator():
     with pytest.raises(ValueError, match="needs the FK estimator"):
-        build_station(load_scenario("vertical_lift"), "finite_time_smc", with_estimator=False)
-    station = build_station(load_scenario("vertical_lift"), "pd", with_estimator=True)
-    assert "pose_estimate" in station.loggers
+        build_closed_loop(load_scenario("vertical_lift"), "finite_time_smc", with_estimator=False)
+    loop = build_closed_loop(load_scenario("vertical_lift"), "pd", with_estimator=True)
+    assert "pose_estimate" in loop.loggers
 
 
 def test_an_open_loop_chain_stops_the_run():
     from pydrake.math import RigidTransform
     from pydrake.systems.analysis import Simulator
 
-    station = build_station(load_scenario("vertical_lift"), "pd")
-    context = station.diagram.CreateDefaultContext()
-    gsp = station.gsp
+    loop = build_closed_loop(load_scenario("vertical_lift"), "pd")
+    context = loop.diagram.CreateDefaultContext()
+    gsp = loop.gsp
     pc = gsp.plant.GetMyMutableContextFromRoot(context)
-    gsp.assemble(pc, gsp.geometry.home_position, gsp.geometry.home_quaternion)
     gsp.plant.SetFreeBodyPose(pc, gsp.platform,
                               RigidTransform(gsp.geometry.home_position + [0.0, 0.0, 0.01]))
-    simulator = Simulator(station.diagram, context)
+    simulator = Simulator(loop.diagram, context)
     with pytest.raises(RuntimeError, match=r"loop-closure gap reached .* at t = 0\.0000 s"):
         simulator.Initialize()
         simulator.AdvanceTo(0.05)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from gsp_drake.controllers import (
+from gsp_drake.control import (
     AdaptivePidController,
     AdaptivePidParameters,
     FiniteTimeSmcController,
@@ -11,17 +11,21 @@ from gsp_drake.controllers import (
     PdParameters,
     make_controller,
 )
+from gsp_drake.model import LegSpaceTerms
 
 
 def _fixed(controller, r, r_dot, r_g, r_dot_g, r_ddot_g=None, dynamics=None):
     r_ddot_g = np.zeros(6) if r_ddot_g is None else r_ddot_g
     context = controller.CreateDefaultContext()
-    for name, value in (("leg_lengths", r), ("leg_velocities", r_dot),
-                        ("desired_leg_lengths", r_g), ("desired_leg_velocities", r_dot_g),
-                        ("desired_leg_accelerations", r_ddot_g),
-                        ("leg_space_dynamics", np.zeros(48) if dynamics is None else dynamics)):
-        controller.GetInputPort(name).FixValue(context, value)
-    return context, controller.GetOutputPort("leg_forces").Eval(context)
+    for port, value in ((controller.leg_lengths_input, r),
+                        (controller.leg_velocities_input, r_dot),
+                        (controller.desired_leg_lengths_input, r_g),
+                        (controller.desired_leg_velocities_input, r_dot_g),
+                        (controller.desired_leg_accelerations_input, r_ddot_g)):
+        port.FixValue(context, value)
+    if dynamics is not None:
+        controller.leg_space_dynamics_input.FixValue(context, dynamics)
+    return context, controller.leg_forces_output.Eval(context)
 
 
 R_G = np.full(6, 1.2)
@@ -30,7 +34,7 @@ E2 = np.array([-0.1, 0.05, 0.0, 0.2, -0.03, 0.01])
 
 
 def _dynamics(A, B_rdot, C):
-    return np.concatenate([A.ravel(), B_rdot, C])
+    return LegSpaceTerms(A=A, B_rdot=B_rdot, C=C)
 
 
 def test_pd_and_lsm_laws():
@@ -78,6 +82,45 @@ def test_adaptive_pid_state_is_drake_state():
     np.testing.assert_allclose(updated[6:12], 500 + 1e-3 * 1000 * E1 ** 2)
     np.testing.assert_allclose(updated[18:], 20 + 1e-3 * 500 * E1 * E2)
     np.testing.assert_array_equal(state, context.get_discrete_state_vector().CopyToVector())
+    # A second step: K_i moves by h γ_i e1 ∫e1 now that the integral is not zero.
+    context.SetDiscreteState(updated)
+    second = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    np.testing.assert_allclose(second[:6], 2e-3 * E1)
+    np.testing.assert_allclose(second[12:18], 1 + 1e-3 * 1000 * E1 * (1e-3 * E1))
+    assert np.all((second[12:18] - 1.0)[E1 != 0] > 0)
+
+
+def test_adaptive_pid_period_defaults_to_the_loop_time_step():
+    controller = AdaptivePidController()
+    assert controller.period is None
+    controller.bind_time_step(2e-3)
+    assert controller.period == 2e-3
+
+
+def test_parameters_live_in_the_context():
+    controller = PdController()
+    context = controller.CreateDefaultContext()
+    assert controller.get_parameters(context) == PdParameters(kp=500.0, kd=10.0)
+    controller.set_parameters(context, kp=800.0)
+    for port, value in ((controller.leg_lengths_input, R_G + E1),
+                        (controller.leg_velocities_input, E2),
+                        (controller.desired_leg_lengths_input, R_G),
+                        (controller.desired_leg_velocities_input, np.zeros(6)),
+                        (controller.desired_leg_accelerations_input, np.zeros(6))):
+        port.FixValue(context, value)
+    np.testing.assert_allclose(controller.leg_forces_output.Eval(context),
+                               -800 * E1 - 10 * E2)
+    with pytest.raises(ValueError, match="has no parameter 'ki'"):
+        controller.set_parameters(context, ki=1.0)
+    with pytest.raises(ValueError, match="kd must be finite and >= 0"):
+        controller.set_parameters(context, kd=-1.0)
+    smc = FiniteTimeSmcController()
+    smc_context = smc.CreateDefaultContext()
+    smc.set_parameters(smc_context, h=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6], d0=24.0)
+    got = smc.get_parameters(smc_context)
+    assert got.h == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6] and got.d0 == 24.0 and got.m == 5
+    with pytest.raises(ValueError, match="odd"):
+        smc.set_parameters(smc_context, m=4)
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -102,3 +145,5 @@ def test_other_bad_parameters():
         AdaptivePidController(AdaptivePidParameters(gamma_i=-1))
     with pytest.raises(ValueError, match="unknown controller"):
         make_controller("mpc")
+    with pytest.raises(ValueError, match="has no parameter 'kq'"):
+        make_controller("pd", kq=3.0)

@@ -2,10 +2,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from gsp_drake.dynamics import LegSpaceDynamics
-from gsp_drake.kinematics import ForwardKinematics, inverse_kinematics
+from gsp_drake.kinematics import ForwardKinematics, inverse_kinematics, rpy_quaternion
 from gsp_drake.model import make_plant
-from gsp_drake.workspace import rpy_quaternion
+from gsp_drake.model.dynamics import LegSpaceDynamics
 
 
 @pytest.fixture(scope="module")

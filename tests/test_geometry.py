@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from gsp_drake import GspGeometry
-from gsp_drake.geometry import TABLE1_YAML
+from gsp_drake.resources import model_file
 
 
 def test_default_is_table1(geometry):
@@ -16,7 +16,7 @@ def test_default_is_table1(geometry):
     assert geometry.platform_mass == 1.5
     np.testing.assert_allclose(geometry.platform_inertia, [0.08] * 3)
     assert geometry.leg_section_mass == 0.1
-    assert GspGeometry.from_yaml(TABLE1_YAML) == geometry
+    assert GspGeometry.from_yaml(model_file("gsp_table1.yaml")) == geometry
 
 
 def test_arrays_are_read_only(geometry):

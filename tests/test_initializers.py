@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 from sklearn.svm import SVR
 
-from gsp_drake.initializers import (
+from gsp_drake.kinematics import ForwardKinematics, Workspace, inverse_kinematics, sample_poses
+from gsp_drake.kinematics.initializers import (
     MlpInitializer,
     MlpParameters,
     SvrInitializer,
@@ -11,8 +12,6 @@ from gsp_drake.initializers import (
     shipped_path,
     training_data,
 )
-from gsp_drake.kinematics import ForwardKinematics, inverse_kinematics
-from gsp_drake.workspace import Workspace, sample_poses
 
 SMALL_SVR = SvrParameters(samples=300, C=100.0, gamma=0.02, epsilon=1e-2)
 SMALL_MLP = MlpParameters(samples=400, max_iter=300)
@@ -87,7 +86,7 @@ def test_malformed_initializer_files(tmp_path):
 
 def test_first_use_trains_and_caches(tmp_path, monkeypatch, other_geometry):
     monkeypatch.setenv("GSP_DRAKE_CACHE", str(tmp_path))
-    import gsp_drake.initializers as module
+    import gsp_drake.kinematics.initializers as module
 
     monkeypatch.setattr(module, "SvrParameters", lambda: SMALL_SVR)
     first = load_or_train("svr", other_geometry)
@@ -108,9 +107,9 @@ def test_default_initializers_are_shipped_for_the_default_geometry(geometry):
 def test_default_svr_parameters_are_the_cross_validated_choice():
     import json
 
-    from gsp_drake.initializers import SHIPPED_DIR
+    from gsp_drake.resources import model_file
 
-    table = json.loads((SHIPPED_DIR / "svr_cross_validation.json").read_text())
+    table = json.loads(model_file("initializers/svr_cross_validation.json").read_text())
     best, defaults = table["best"], SvrParameters()
     assert (best["gamma"], best["C"], best["epsilon"]) == (defaults.gamma, defaults.C,
                                                            defaults.epsilon)

@@ -7,9 +7,9 @@ from gsp_drake.kinematics import (
     fk_quadratic_forms,
     inverse_kinematics,
     pose_from_dual_quaternion,
+    rpy_quaternion,
 )
-from gsp_drake.rotations import rotation_angle_between, rotation_matrix
-from gsp_drake.workspace import rpy_quaternion
+from gsp_drake.kinematics.rotations import rotation_angle_between, rotation_matrix
 
 
 def test_ik_matches_explicit_leg_vectors(geometry, poses):

@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 
 from gsp_drake.kinematics import inverse_kinematics
-from gsp_drake.model import DEFAULT_SDF, make_plant, make_sdf
-from gsp_drake.model_checks import equilibrium_drift, simulate_driven_motion
+from gsp_drake.model import default_sdf_path, make_plant, make_sdf
+
+from .conftest import load_script
+
+model_checks = load_script("model_checks")
+equilibrium_drift = model_checks.equilibrium_drift
+simulate_driven_motion = model_checks.simulate_driven_motion
 
 DRAKE_NS = "{http://drake.mit.edu}"
 
@@ -23,12 +28,12 @@ def _plant_context(diagram, gsp):
 
 
 def test_sdf_in_models_is_generated_from_the_geometry(geometry):
-    assert DEFAULT_SDF.read_text() == make_sdf(geometry), (
+    assert default_sdf_path().read_text() == make_sdf(geometry), (
         "models/gough_stewart.sdf is stale: run `gsp-drake generate-model`")
 
 
 def test_sdf_constraints_and_joints_are_the_geometry(geometry):
-    root = ET.parse(DEFAULT_SDF).getroot()
+    root = ET.parse(default_sdf_path()).getroot()
     model = root.find("model")
     balls = model.findall(f"{DRAKE_NS}ball_constraint")
     assert len(balls) == 6

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from gsp_drake.kinematics import inverse_kinematics
-from gsp_drake.scenarios import load_scenario
-from gsp_drake.trajectories import PoseTrajectory, Term, TrajectoryConfig
+from gsp_drake.kinematics.trajectories import PoseTrajectory, Term, TrajectoryConfig
+from gsp_drake.simulation.scenarios import load_scenario
 
 
 @pytest.fixture(scope="module")

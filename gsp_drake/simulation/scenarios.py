@@ -1,5 +1,6 @@
-"""Scenario configs (the paper's Cases 1-3) as typed dataclasses loaded from YAML with
-``pydrake.common.yaml.yaml_load_typed``. The files live in gsp_drake/scenarios/."""
+"""Scenario configs (the paper's Cases 1-3, Sec. 4) as typed dataclasses loaded from YAML with
+``pydrake.common.yaml.yaml_load_typed``. The shipped files live in
+gsp_drake/simulation/scenarios/."""
 
 import dataclasses
 from pathlib import Path
@@ -7,9 +8,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
-from gsp_drake.trajectories import TrajectoryConfig
-
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+from gsp_drake.kinematics.trajectories import TrajectoryConfig
+from gsp_drake.resources import scenario_dir
 
 
 @dataclasses.dataclass
@@ -74,7 +74,7 @@ class ScenarioConfig:
 
 
 def scenario_names():
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
 
 
 def load_scenario(name_or_path):
@@ -84,7 +84,7 @@ def load_scenario(name_or_path):
         if name_or_path not in scenario_names():
             raise ValueError(f"unknown scenario {name_or_path!r}: choose one of "
                              f"{scenario_names()} or give a YAML file")
-        path = SCENARIO_DIR / f"{name_or_path}.yaml"
+        path = scenario_dir() / f"{name_or_path}.yaml"
     if not path.exists():
         raise ValueError(f"no scenario file {path}")
     try:

@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 
-from gsp_drake.rotations import quaternion_from_rotation_vector, quaternion_multiply
+from gsp_drake.kinematics.poses import inverse_kinematics, leg_jacobian, rpy_quaternion
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,33 +36,8 @@ class Workspace:
         return cls(*[float(v) for v in values])
 
 
-def rpy_quaternion(roll, pitch, yaw):
-    """Quaternion of Rz(yaw) Ry(pitch) Rx(roll), batched."""
-    roll, pitch, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in
-                                             (roll, pitch, yaw)))
-    zeros = np.zeros_like(roll)
-    qx = quaternion_from_rotation_vector(np.stack([roll, zeros, zeros], -1))
-    qy = quaternion_from_rotation_vector(np.stack([zeros, pitch, zeros], -1))
-    qz = quaternion_from_rotation_vector(np.stack([zeros, zeros, yaw], -1))
-    return quaternion_multiply(qz, quaternion_multiply(qy, qx))
-
-
-def leg_jacobian(geometry, position, quaternion):
-    """J (..., 6, 6) with r_dot = J [v_BPo_B; w_BP_B] (rows: unit leg vector, b_i x unit)."""
-    from gsp_drake.kinematics import leg_vectors
-    from gsp_drake.rotations import rotation_matrix
-
-    legs = leg_vectors(geometry, position, quaternion)
-    u = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-    p_PoBi_B = np.einsum("...ij,kj->...ki", rotation_matrix(quaternion),
-                         geometry.platform_points)
-    return np.concatenate([u, np.cross(p_PoBi_B, u)], axis=-1)
-
-
 def is_admissible(geometry, workspace, position, quaternion):
     """Which poses keep every leg inside the stroke (with margin) and stay well conditioned."""
-    from gsp_drake.kinematics import inverse_kinematics
-
     r = inverse_kinematics(geometry, position, quaternion)
     low, high = geometry.stroke_limits
     margin = workspace.stroke_margin

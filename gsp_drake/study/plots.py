@@ -4,8 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-COLORS = {"pd": "tab:blue", "adaptive_pid": "tab:green", "linear_smc": "tab:red",
-          "finite_time_smc": "tab:purple", "finite_time_smc_sat": "tab:orange"}
+from gsp_drake.control.registry import CONTROLLERS
 
 
 def _plt():
@@ -25,11 +24,11 @@ def _e2(s):
     return s["leg_velocities"] - s["desired_leg_velocities"]
 
 
-def _lines(ax, runs, names, fn, leg, labels, scale=1.0, lw=1.0):
+def _lines(ax, runs, names, fn, leg, scale=1.0, lw=1.0):
     for name in names:
         s = runs[name]
-        ax.plot(s["time"], scale * fn(s)[:, leg], color=COLORS[name], lw=lw,
-                label=labels[name])
+        ax.plot(s["time"], scale * fn(s)[:, leg], color=CONTROLLERS[name].color, lw=lw,
+                label=CONTROLLERS[name].label)
 
 
 def _save(fig, out_dir, name):
@@ -38,7 +37,7 @@ def _save(fig, out_dir, name):
     _plt().close(fig)
 
 
-def write_figures(signals, out_dir, labels):
+def write_figures(signals, out_dir):
     """``signals[case][controller]`` -> PNGs fig05..fig14 in out_dir."""
     plt = _plt()
     out_dir = Path(out_dir)
@@ -48,20 +47,20 @@ def write_figures(signals, out_dir, labels):
     all5 = list(cplx)
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
-    _lines(ax[0], lift, three, _e1, 0, labels, 1e3)
+    _lines(ax[0], lift, three, _e1, 0, 1e3)
     ax[0].set(title="(a) tracking error, leg 1", xlabel="t (s)", ylabel="e1 (mm)")
     ax[1].plot(lift["pd"]["time"], lift["pd"]["desired_leg_lengths"][:, 0], "k--",
                label="desired")
-    _lines(ax[1], lift, three, lambda s: s["leg_lengths"], 0, labels)
+    _lines(ax[1], lift, three, lambda s: s["leg_lengths"], 0)
     ax[1].set(title="(b) leg 1 length", xlabel="t (s)", ylabel="r (m)")
     ax[1].legend()
     fig.suptitle("Case 1, vertical lift (Fig. 5)")
     _save(fig, out_dir, "fig05_vertical_lift_tracking.png")
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
-    _lines(ax[0], lift, three, _e2, 0, labels)
+    _lines(ax[0], lift, three, _e2, 0)
     ax[0].set(title="(a) velocity error, leg 1", xlabel="t (s)", ylabel="e2 (m/s)")
-    _lines(ax[1], lift, three, lambda s: s["leg_forces"], 0, labels, lw=0.6)
+    _lines(ax[1], lift, three, lambda s: s["leg_forces"], 0, lw=0.6)
     ax[1].set(title="(b) force, leg 1", xlabel="t (s)", ylabel="f (N)")
     ax[1].legend()
     fig.suptitle("Case 1, vertical lift (Fig. 6)")
@@ -69,16 +68,16 @@ def write_figures(signals, out_dir, labels):
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
     pair = ["finite_time_smc", "finite_time_smc_sat"]
-    _lines(ax[0], lift, pair, _e1, 0, labels, 1e3)
+    _lines(ax[0], lift, pair, _e1, 0, 1e3)
     ax[0].set(title="(a) tracking error, leg 1", xlabel="t (s)", ylabel="e1 (mm)")
-    _lines(ax[1], lift, pair, lambda s: s["leg_forces"], 0, labels, lw=0.6)
+    _lines(ax[1], lift, pair, lambda s: s["leg_forces"], 0, lw=0.6)
     ax[1].set(title="(b) force, leg 1", xlabel="t (s)", ylabel="f (N)")
     ax[1].legend()
     fig.suptitle("Case 1: sign vs saturation (Fig. 7)")
     _save(fig, out_dir, "fig07_sign_vs_saturation.png")
 
     fig, ax = plt.subplots(figsize=(8, 4))
-    _lines(ax, cplx, all5, _e1, 0, labels, 1e3)
+    _lines(ax, cplx, all5, _e1, 0, 1e3)
     ax.set(title="Case 2: tracking error of leg 1 (Fig. 8)", xlabel="t (s)", ylabel="e1 (mm)",
            yscale="symlog")
     ax.legend()
@@ -94,7 +93,7 @@ def write_figures(signals, out_dir, labels):
             if name == "lengths":
                 ax.plot(cplx["pd"]["time"], cplx["pd"]["desired_leg_lengths"][:, leg], "k--",
                         lw=1.5, label="desired")
-            _lines(ax, cplx, all5, fn, leg, labels, lw=0.6 if name == "forces" else 1.0)
+            _lines(ax, cplx, all5, fn, leg, lw=0.6 if name == "forces" else 1.0)
             ax.set(title=f"leg {leg + 1}", ylabel=ylabel)
         axes.flat[0].legend(fontsize=7)
         fig.suptitle(title)
@@ -102,7 +101,7 @@ def write_figures(signals, out_dir, labels):
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
     for k, leg in enumerate((0, 3)):
-        _lines(ax[k], cplx, all5, _e2, leg, labels, lw=0.6)
+        _lines(ax[k], cplx, all5, _e2, leg, lw=0.6)
         ax[k].set(title=f"velocity error, leg {leg + 1}", xlabel="t (s)", ylabel="e2 (m/s)")
     ax[0].legend(fontsize=7)
     fig.suptitle("Case 2: velocity tracking of L1 and L4 (Fig. 10)")
@@ -114,8 +113,8 @@ def write_figures(signals, out_dir, labels):
     fig, ax = plt.subplots(figsize=(8, 4))
     for name in dist:
         s = dist[name]
-        ax.semilogy(s["time"], 1e3 * position_error(s) + 1e-6, color=COLORS[name],
-                    label=labels[name])
+        ax.semilogy(s["time"], 1e3 * position_error(s) + 1e-6, color=CONTROLLERS[name].color,
+                    label=CONTROLLERS[name].label)
     ax.axvline(1.0, color="k", ls=":", lw=0.8)
     ax.set(title="Case 3: platform position error, disturbance step at 1 s (Fig. 12)",
            xlabel="t (s)", ylabel="|p - p_d| (mm)")
@@ -128,7 +127,7 @@ def write_figures(signals, out_dir, labels):
         axes[k].plot(s0["time"], s0["desired_pose"][:, k], "k--", label="desired")
         for name in dist:
             axes[k].plot(dist[name]["time"], dist[name]["true_position"][:, k],
-                         color=COLORS[name], label=labels[name], lw=0.9)
+                         color=CONTROLLERS[name].color, label=CONTROLLERS[name].label, lw=0.9)
         axes[k].set(title=f"platform {axis}", xlabel="t (s)", ylabel=f"{axis} (m)")
     axes[0].legend(fontsize=7)
     fig.suptitle("Case 3: platform trajectory under the disturbance step (Fig. 13)")
@@ -136,7 +135,7 @@ def write_figures(signals, out_dir, labels):
 
     fig, axes = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
     for leg, ax in enumerate(axes.flat):
-        _lines(ax, dist, list(dist), lambda s: s["leg_forces"], leg, labels, lw=0.6)
+        _lines(ax, dist, list(dist), lambda s: s["leg_forces"], leg, lw=0.6)
         ax.axvline(1.0, color="k", ls=":", lw=0.8)
         ax.set(title=f"leg {leg + 1}", ylabel="f (N)")
     axes.flat[0].legend(fontsize=7)
@@ -163,4 +162,4 @@ def plot_run(signals, out_path, title):
     plt.close(fig)
 
 
-__all__ = ["write_figures", "plot_run", "COLORS"]
+__all__ = ["write_figures", "plot_run"]

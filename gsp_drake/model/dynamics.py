@@ -1,5 +1,5 @@
-"""The leg-space dynamics model A(r) r̈ + B(r, ṙ) ṙ + C(r) = f + τ (paper Sec. 2), derived
-from a control-model MultibodyPlant of the same SDF.
+"""The leg-space dynamics model A(r) r̈ + B(r, ṙ) ṙ + C(r) = f + τ (paper Sec. 2, Eq. (1)),
+derived from a control-model MultibodyPlant of the same SDF.
 
 The closed chain has the six leg lengths as independent coordinates: every velocity is
 v = S ṙ with J_c S = 0 (the ball constraints) and P S = I (P picks the prismatic velocities),
@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 from pydrake.systems.framework import DiagramBuilder
 
-from gsp_drake.model import add_gsp
+from gsp_drake.model.plant import add_gsp
 
 
 @njit(cache=True)
@@ -95,6 +95,8 @@ def _bias_kernel(v, r_dot, u, r, x_F, y_M, pb, universal_v, omega0):
 
 @dataclasses.dataclass
 class LegSpaceTerms:
+    """The nominal model at one state, as the controllers use it (A0, B0 ṙ, C0)."""
+
     A: np.ndarray  # (6, 6) inertia
     B_rdot: np.ndarray  # (6,) Coriolis/centrifugal term B(r, ṙ) ṙ
     C: np.ndarray  # (6,) gravity term (the static-equilibrium forces)
@@ -106,7 +108,7 @@ class LegSpaceDynamics:
 
     M, C(q, v) v and τ_g come from the control-model plant; the constraint Jacobian J_c and the
     bias J̇_c v are written out from the leg kinematics (ball point a_i + r_i u_i on the leg,
-    p + R b_i on the platform), which costs a few numpy calls instead of a dozen plant queries
+    p + R b_i on the platform) in compiled kernels instead of a dozen plant queries
     (``GspPlant.constraint_jacobian`` is the plant's own, and a test checks they agree).
     """
 
@@ -121,21 +123,21 @@ class LegSpaceDynamics:
         nv = plant.num_velocities()
         self.nv = nv
         self._prismatic_v = gsp.prismatic_velocity_indices()
-        self._universal_v = np.array([[j.velocity_start(), j.velocity_start() + 1]
-                                      for j in gsp.universal])
+        self._universal_v = gsp.universal_velocity_indices
         start = gsp.platform.floating_velocities_start_in_v()
         self._omega_v = np.arange(start, start + 3)  # w_WP_W, then v_WPo_W
         self._vel_v = np.arange(start + 3, start + 6)
-        self._A = np.zeros((nv, nv))
-        self._A[18 + np.arange(6), self._prismatic_v] = 1.0
+        # [J_c; P]: v = S ṙ solves [J_c; P] v = [0; ṙ] (rows 0..17 are refilled at each pose).
+        self._JcP = np.zeros((nv, nv))
+        self._JcP[18 + np.arange(6), self._prismatic_v] = 1.0
         self._rhs = np.zeros((nv, 7))
         self._rhs[18:, :6] = np.eye(6)
         self._q = plant.GetPositions(self.context).copy()
-        self._universal_q = gsp._universal_positions
+        self._universal_q = gsp.universal_position_indices
         self._prismatic_q = gsp.prismatic_position_indices()
-        self._platform_q = gsp._platform_positions
+        self._platform_q = gsp.platform_position_indices
         self._r_home = gsp.home_leg_lengths
-        self._R_BF = np.ascontiguousarray(gsp._R_BL)  # universal frame F = home leg frame
+        self._R_BF = np.ascontiguousarray(gsp.R_BL)  # universal frame F = home leg frame
 
     def constraint_jacobian(self, position, quaternion):
         """J_c (18, nv) at the pose, written out (see the class docstring)."""
@@ -154,14 +156,14 @@ class LegSpaceDynamics:
         u, r, x_F, y_M, pb, theta = _jacobian_kernel(
             position, quaternion, self._R_BF, self.geometry.base_points,
             self.geometry.platform_points, self._universal_v, self._prismatic_v,
-            self._omega_v[0], self._vel_v[0], self._A[:18])
+            self._omega_v[0], self._vel_v[0], self._JcP[:18])
         # v = S ṙ solves [J_c; P] v = [0; ṙ]; then S and w in one solve with seven columns.
         rhs_v = np.zeros(self.nv)
         rhs_v[18:] = r_dot
-        v = solve_small(self._A, rhs_v)
+        v = solve_small(self._JcP, rhs_v)
         self._rhs[:18, 6] = -_bias_kernel(v, r_dot, u, r, x_F, y_M, pb, self._universal_v,
                                           self._omega_v[0])
-        Sw = solve_small(self._A, self._rhs)
+        Sw = solve_small(self._JcP, self._rhs)
         S, w = Sw[:, :6], Sw[:, 6]
         q = self._q
         q[self._universal_q[:, 0]] = theta[:, 0]
@@ -171,8 +173,9 @@ class LegSpaceDynamics:
         q[self._platform_q[4:]] = position
         plant.SetPositions(context, q)
         plant.SetVelocities(context, v)
-        M = plant.CalcMassMatrix(context)
+        mass_matrix = plant.CalcMassMatrix(context)
         Cv = plant.CalcBiasTerm(context)
         tau_g = plant.CalcGravityGeneralizedForces(context)
         ST = S.T
-        return LegSpaceTerms(A=ST @ M @ S, B_rdot=ST @ (M @ w + Cv), C=-ST @ tau_g)
+        return LegSpaceTerms(A=ST @ mass_matrix @ S, B_rdot=ST @ (mass_matrix @ w + Cv),
+                             C=-ST @ tau_g)

@@ -1,161 +1,87 @@
-"""The Drake model of the platform: the SDFormat file generated from a ``GspGeometry``, the
-discrete MultibodyPlant that loads it, assembly into a closed state, and what the plant says
-about its legs.
-
-Mechanism (per leg i): ``lower_i`` hangs on the base by the universal joint ``universal_i`` at
-A_i; ``upper_i`` slides on it along the leg axis through the actuated prismatic joint
-``prismatic_i``; ``upper_i``'s origin, the ball centre B_i, is held on the platform by a
-``drake:ball_constraint``. Each leg frame L_i has +z along the leg from A_i to B_i; at the home
-pose the universal angles and prismatic positions are all zero, so the leg length is
-r_i = r_home_i + q_prismatic_i.
+"""The platform in Drake: a discrete (SAP) MultibodyPlant loaded from the SDF of a
+``GspGeometry`` (``gsp_drake.model.sdf``), typed handles to its bodies and joints, assembly
+into a closed state, and what the plant says about its legs.
 """
 
 import dataclasses
-from pathlib import Path
+import math
 
 import numpy as np
-from pydrake.math import RollPitchYaw, RotationMatrix
+from numba import njit
+from pydrake.geometry import SceneGraph
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import (
+    JacobianWrtVariable,
+    ModelInstanceIndex,
+    PrismaticJoint,
+    RigidBody,
+    UniversalJoint,
+)
 from pydrake.systems.framework import DiagramBuilder
 
-from gsp_drake.geometry import MODELS_DIR, GspGeometry
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.kinematics.poses import leg_vectors
+from gsp_drake.model.sdf import default_sdf_path, leg_frame_rotations, make_sdf
 
-DEFAULT_SDF = MODELS_DIR / "gough_stewart.sdf"
-MODEL_NAME = "gough_stewart"
 TIME_STEP = 1e-3
 
 
-def leg_frame_rotations(geometry):
-    """R_BL_i (6, 3, 3): z along the home leg direction, x horizontal where possible."""
-    legs = geometry.home_position + geometry.platform_points - geometry.base_points
-    rotations = []
-    for leg in legs:
-        z = leg / np.linalg.norm(leg)
-        helper = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        x = np.cross(helper, z)
-        x /= np.linalg.norm(x)
-        rotations.append(np.column_stack([x, np.cross(z, x), z]))
-    return np.array(rotations)
-
-
-def _num(x):
-    return repr(float(x))
-
-
-def _fmt(values):
-    return " ".join(repr(float(v)) for v in np.ravel(values))
-
-
-def _pose(p, R=None):
-    rpy = RollPitchYaw(RotationMatrix(np.eye(3) if R is None else R)).vector()
-    return f"<pose>{_fmt(p)} {_fmt(rpy)}</pose>"
-
-
-def _inertial(mass, inertia, com):
-    ixx, iyy, izz = inertia
-    return (f"<inertial>{_pose(com)}<mass>{_num(mass)}</mass><inertia><ixx>{_num(ixx)}</ixx>"
-            f"<iyy>{_num(iyy)}</iyy><izz>{_num(izz)}</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz>"
-            f"</inertia></inertial>")
-
-
-def _cylinder(name, radius, length, z_centre, rgba):
-    return (f'<visual name="{name}">{_pose([0, 0, z_centre])}<geometry><cylinder>'
-            f"<radius>{_num(radius)}</radius><length>{_num(length)}</length></cylinder></geometry>"
-            f"<material><diffuse>{rgba}</diffuse></material></visual>")
-
-
-def make_sdf(geometry):
-    """The SDFormat text of ``geometry``'s closed-chain model (deterministic)."""
-    g = geometry
-    R_BL = leg_frame_rotations(g)
-    r_home = g.home_leg_lengths
-    p_BoBi_home = g.home_position + g.platform_points
-    low, high = g.stroke_limits
-    m, c, L = g.leg_section_mass, g.leg_section_com_offset, g.leg_section_length
-    base_radius = 1.05 * np.max(np.linalg.norm(g.base_points[:, :2], axis=1))
-    platform_radius = 1.1 * np.max(np.linalg.norm(g.platform_points[:, :2], axis=1))
-    lines = [
-        '<?xml version="1.0"?>',
-        "<!-- Generated from the geometry by gsp_drake.model.make_sdf (gsp-drake "
-        "generate-model); edit the geometry YAML, not this file. -->",
-        '<sdf version="1.9" xmlns:drake="http://drake.mit.edu">',
-        f'<model name="{MODEL_NAME}">',
-        '<link name="base">',
-        _inertial(1.0, [1.0, 1.0, 1.0], [0, 0, 0]),
-        _cylinder("base_disc", base_radius, 0.02, -0.01, "0.4 0.4 0.45 1"),
-        "</link>",
-        '<joint name="base_weld" type="fixed"><parent>world</parent><child>base</child></joint>',
-        '<link name="platform">',
-        _pose(g.home_position),
-        _inertial(g.platform_mass, g.platform_inertia, [0, 0, 0]),
-        _cylinder("platform_disc", platform_radius, 0.02, 0.0, "0.2 0.5 0.8 1"),
-        "</link>",
-    ]
+@njit(cache=True)
+def loop_closure_gaps_from_positions(q, R_BL, base_points, platform_points, r_home,
+                                     universal_q, prismatic_q, platform_q):
+    """|p_WBi(leg) - p_WBi(platform)| (6,) from the plant's positions q, compiled: the ball
+    centre on leg i is A_i + R_BL_i Rx(θ1) Ry(θ2) e_z (r_home_i + q_prismatic_i), on the platform
+    p_WPo + R_WP p_PoBi_P. ``GspPlant.loop_closure_gaps`` is the same from the plant's body poses
+    (the reference the tests compare with)."""
+    qw, qx, qy, qz = (q[platform_q[0]], q[platform_q[1]], q[platform_q[2]], q[platform_q[3]])
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+    R = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+                  [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+                  [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])
+    p = np.array([q[platform_q[4]], q[platform_q[5]], q[platform_q[6]]])
+    gaps = np.empty(6)
     for i in range(6):
-        k = i + 1
-        lines += [
-            f'<link name="lower_{k}">',
-            _pose(g.base_points[i], R_BL[i]),
-            _inertial(m, g.leg_section_inertia, [0, 0, c]),
-            _cylinder(f"lower_{k}_tube", 0.025, L, 0.5 * L, "0.7 0.7 0.7 1"),
-            "</link>",
-            f'<link name="upper_{k}">',
-            _pose(p_BoBi_home[i], R_BL[i]),
-            _inertial(m, g.leg_section_inertia, [0, 0, -c]),
-            _cylinder(f"upper_{k}_rod", 0.015, L, -0.5 * L, "0.9 0.6 0.1 1"),
-            "</link>",
-            f'<joint name="universal_{k}" type="universal">',
-            "<parent>base</parent>",
-            f"<child>lower_{k}</child>",
-            "<axis><xyz>1 0 0</xyz><limit><effort>0</effort></limit></axis>",
-            "<axis2><xyz>0 1 0</xyz><limit><effort>0</effort></limit></axis2>",
-            "</joint>",
-            f'<joint name="prismatic_{k}" type="prismatic">',
-            f"<parent>lower_{k}</parent>",
-            f"<child>upper_{k}</child>",
-            "<axis><xyz>0 0 1</xyz><limit>"
-            f"<lower>{_num(low - r_home[i])}</lower><upper>{_num(high - r_home[i])}</upper>"
-            f"<effort>{_num(g.max_leg_force)}</effort></limit></axis>",
-            "</joint>",
-            "<drake:ball_constraint>",
-            f"<drake:ball_constraint_body_A>upper_{k}</drake:ball_constraint_body_A>",
-            "<drake:ball_constraint_body_B>platform</drake:ball_constraint_body_B>",
-            "<drake:ball_constraint_p_AP>0 0 0</drake:ball_constraint_p_AP>",
-            f"<drake:ball_constraint_p_BQ>{_fmt(g.platform_points[i])}"
-            "</drake:ball_constraint_p_BQ>",
-            "</drake:ball_constraint>",
-        ]
-    lines += ["</model>", "</sdf>", ""]
-    return "\n".join(lines)
-
-
-def write_sdf(geometry, path):
-    Path(path).write_text(make_sdf(geometry))
-    return Path(path)
+        t1, t2 = q[universal_q[i, 0]], q[universal_q[i, 1]]
+        r = r_home[i] + q[prismatic_q[i]]
+        # Rx(θ1) Ry(θ2) e_z = (sin θ2, -sin θ1 cos θ2, cos θ1 cos θ2)
+        u_L = np.array([math.sin(t2), -math.sin(t1) * math.cos(t2), math.cos(t1) * math.cos(t2)])
+        on_leg = base_points[i] + r * (R_BL[i] @ u_L)
+        on_platform = p + R @ platform_points[i]
+        d = on_leg - on_platform
+        gaps[i] = math.sqrt(d @ d)
+    return gaps
 
 
 @dataclasses.dataclass
 class GspPlant:
-    """Handles into a finalized plant holding one platform model."""
+    """Handles into a finalized plant holding one platform model, and the index arrays that
+    map the model's coordinates: the platform's 7 positions (quaternion w-x-y-z, then p_WPo),
+    each universal joint's 2 and each prismatic joint's 1."""
 
     geometry: GspGeometry
-    plant: object
-    scene_graph: object
-    model_instance: object
-    platform: object
-    lower: list
-    upper: list
-    universal: list
-    prismatic: list
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    model_instance: ModelInstanceIndex
+    platform: RigidBody
+    lower: list[RigidBody]
+    upper: list[RigidBody]
+    universal: list[UniversalJoint]
+    prismatic: list[PrismaticJoint]
+    R_BL: np.ndarray = dataclasses.field(init=False)
+    universal_position_indices: np.ndarray = dataclasses.field(init=False)
+    universal_velocity_indices: np.ndarray = dataclasses.field(init=False)
+    platform_position_indices: np.ndarray = dataclasses.field(init=False)
 
     def __post_init__(self):
-        self._R_BL = leg_frame_rotations(self.geometry)
-        self._universal_positions = np.array([[j.position_start(), j.position_start() + 1]
-                                              for j in self.universal])
+        self.R_BL = leg_frame_rotations(self.geometry)  # = the universal joints' base frames
+        self.universal_position_indices = np.array(
+            [[j.position_start(), j.position_start() + 1] for j in self.universal])
+        self.universal_velocity_indices = np.array(
+            [[j.velocity_start(), j.velocity_start() + 1] for j in self.universal])
         start = self.platform.floating_positions_start()
-        self._platform_positions = np.arange(start, start + 7)
+        self.platform_position_indices = np.arange(start, start + 7)
 
     @property
     def home_leg_lengths(self):
@@ -215,23 +141,35 @@ class GspPlant:
     def set_pose(self, context, position, quaternion):
         """Sets the joint positions of the closed chain at the platform pose (velocities are
         left alone); returns the leg lengths."""
-        from gsp_drake.kinematics import leg_vectors
-
         legs = leg_vectors(self.geometry, position, quaternion)
         r = np.linalg.norm(legs, axis=1)
-        u_L = np.einsum("kji,kj->ki", self._R_BL, legs / r[:, None])
+        u_L = np.einsum("kji,kj->ki", self.R_BL, legs / r[:, None])
         # Universal joint: R_FM = Rx(θ1) Ry(θ2), so the leg axis z_M in F is
         # (sin θ2, -sin θ1 cos θ2, cos θ1 cos θ2).
         theta2 = np.arcsin(np.clip(u_L[:, 0], -1.0, 1.0))
         theta1 = np.arctan2(-u_L[:, 1], u_L[:, 2])
         q = self.plant.GetPositions(context)
-        q[self._universal_positions[:, 0]] = theta1
-        q[self._universal_positions[:, 1]] = theta2
+        q[self.universal_position_indices[:, 0]] = theta1
+        q[self.universal_position_indices[:, 1]] = theta2
         q[self.prismatic_position_indices()] = r - self.home_leg_lengths
-        q[self._platform_positions] = np.concatenate([np.asarray(quaternion, float),
-                                                      np.asarray(position, float)])
+        q[self.platform_position_indices] = np.concatenate([np.asarray(quaternion, float),
+                                                            np.asarray(position, float)])
         self.plant.SetPositions(context, q)
         return r
+
+    def set_default_pose(self, position, quaternion):
+        """Makes the closed chain at the pose, at rest, the plant's default state, so that every
+        new Context starts assembled. Raises ValueError if a leg would leave its stroke."""
+        context = self.plant.CreateDefaultContext()
+        self.assemble(context, position, quaternion)
+        self.plant.SetDefaultPositions(self.plant.GetPositions(context))
+
+    def loop_closure_gaps_from_positions(self, q):
+        """``loop_closure_gaps`` from the plant's positions q alone, compiled (for the loop)."""
+        return loop_closure_gaps_from_positions(
+            q, self.R_BL, self.geometry.base_points, self.geometry.platform_points,
+            self.home_leg_lengths, self.universal_position_indices,
+            self.prismatic_position_indices(), self.platform_position_indices)
 
     def constraint_jacobian(self, context):
         """J_c (18, nv): the rate of the six loop-closure gaps p_WBi(leg) - p_WBi(platform)."""
@@ -267,15 +205,19 @@ class GspPlant:
 def add_gsp(builder, geometry=None, time_step=TIME_STEP, sdf_path=None):
     """Adds a discrete (SAP) MultibodyPlant + SceneGraph holding the platform to ``builder``.
 
-    The default geometry loads models/gough_stewart.sdf; any other geometry loads the SDF
-    generated from it (``sdf_path`` to load a given file instead). Returns a ``GspPlant``.
+    The default geometry loads the shipped models/gough_stewart.sdf; any other geometry loads
+    the SDF generated from it (``sdf_path`` to load a given file instead). Returns a
+    ``GspPlant``.
     """
     geometry = geometry or GspGeometry.default()
+    if not (np.isfinite(time_step) and time_step > 0):
+        raise ValueError(f"time_step must be positive: the ball constraints need a discrete "
+                         f"plant, got {time_step}")
     config = MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="sap")
     plant, scene_graph = AddMultibodyPlant(config, builder)
     parser = Parser(plant)
-    if sdf_path is None and geometry == GspGeometry.default() and DEFAULT_SDF.exists():
-        sdf_path = DEFAULT_SDF
+    if sdf_path is None and geometry == GspGeometry.default():
+        sdf_path = default_sdf_path()
     if sdf_path is not None:
         (instance,) = parser.AddModels(str(sdf_path))
     else:

@@ -66,7 +66,8 @@ _KINDS = {"constant": 0, "sine": 1, "ramp": 2}
 
 @njit(cache=True)
 def _legs_kernel(t, terms, home, base, platform):
-    """Compiled ``PoseTrajectory.legs`` + quaternion: (r, ṙ, r̈, p, quaternion)."""
+    """The desired pose and leg lengths at t: (r, ṙ, r̈, p, quaternion w-x-y-z), with the
+    exact derivatives of R(t) = Rz(yaw) Ry(pitch) Rx(roll)."""
     ch = np.zeros((3, 6))
     for m in range(terms.shape[0]):
         kind, k, a, f, phase, start, duration = terms[m]
@@ -87,7 +88,7 @@ def _legs_kernel(t, terms, home, base, platform):
                 ch[0, k] += a * u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
                 ch[1, k] += a * 30.0 * u * u * (1.0 - u) ** 2 / duration
                 ch[2, k] += a * 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (duration * duration)
-    mats = np.zeros((3, 3, 3, 3))  # [factor, derivative order, 3, 3]: Rx(roll), Ry, Rz
+    mats = np.zeros((3, 3, 3, 3))  # [axis x/y/z, derivative order, 3, 3]
     for axis in range(3):
         angle, rate, acc = ch[0, 3 + axis], ch[1, 3 + axis], ch[2, 3 + axis]
         c, s = math.cos(angle), math.sin(angle)
@@ -102,11 +103,11 @@ def _legs_kernel(t, terms, home, base, platform):
         DD[i, i], DD[i, j], DD[j, i], DD[j, j] = -c, s, -s, -c
         mats[axis, 1] = D * rate
         mats[axis, 2] = DD * rate * rate + D * acc
-    C, B, A = mats[0], mats[1], mats[2]
-    R = A[0] @ B[0] @ C[0]
-    R1 = A[1] @ B[0] @ C[0] + A[0] @ B[1] @ C[0] + A[0] @ B[0] @ C[1]
-    R2 = (A[2] @ B[0] @ C[0] + A[0] @ B[2] @ C[0] + A[0] @ B[0] @ C[2]
-          + 2.0 * (A[1] @ B[1] @ C[0] + A[1] @ B[0] @ C[1] + A[0] @ B[1] @ C[1]))
+    Rx, Ry, Rz = mats[0], mats[1], mats[2]  # each [R, Ṙ, R̈]
+    R = Rz[0] @ Ry[0] @ Rx[0]
+    R1 = Rz[1] @ Ry[0] @ Rx[0] + Rz[0] @ Ry[1] @ Rx[0] + Rz[0] @ Ry[0] @ Rx[1]
+    R2 = (Rz[2] @ Ry[0] @ Rx[0] + Rz[0] @ Ry[2] @ Rx[0] + Rz[0] @ Ry[0] @ Rx[2]
+          + 2.0 * (Rz[1] @ Ry[1] @ Rx[0] + Rz[1] @ Ry[0] @ Rx[1] + Rz[0] @ Ry[1] @ Rx[1]))
     p = home + ch[0, :3]
     r = np.empty(6)
     r1 = np.empty(6)

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gsp_drake.geometry import MODELS_DIR, GspGeometry
-from gsp_drake.kinematics import dual_quaternion, inverse_kinematics
-from gsp_drake.workspace import Workspace, sample_poses
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.kinematics.poses import dual_quaternion, inverse_kinematics
+from gsp_drake.kinematics.workspace import Workspace, sample_poses
+from gsp_drake.resources import model_file
 
-SHIPPED_DIR = MODELS_DIR / "initializers"
 FORMAT_VERSION = 1
 
 
@@ -74,6 +74,7 @@ class Initializer:
     """Base: ``guess(r)`` maps leg lengths (6,) or (N, 6) to dual quaternions (8,) or (N, 8)."""
 
     name = "base"
+    array_names: tuple[str, ...] = ()
 
     def __init__(self, geometry):
         self.geometry = geometry
@@ -111,9 +112,10 @@ class _LearnedInitializer(Initializer):
         self.workspace = workspace
         self.scaling = scaling
         self.info = dict(info)
-        for key, value in arrays.items():
-            setattr(self, "_" + key, value)
-        self._arrays = arrays
+        missing = set(self.array_names) - set(arrays)
+        if missing:
+            raise ValueError(f"a {self.name} initializer needs the arrays {sorted(missing)}")
+        self.arrays = {key: np.asarray(arrays[key]) for key in self.array_names}
 
     def save(self, path):
         path = Path(path)
@@ -128,7 +130,7 @@ class _LearnedInitializer(Initializer):
             workspace=self.workspace.arrays(),
             info_json=np.array(json.dumps(self.info)),
             **self.scaling.arrays(),
-            **self._arrays,
+            **self.arrays,
         )
         os.replace(tmp, path)
 
@@ -175,22 +177,22 @@ class SvrInitializer(_LearnedInitializer):
 
     def __init__(self, geometry, workspace, scaling, arrays, info):
         super().__init__(geometry, workspace, scaling, arrays, info)
-        gamma = float(arrays["gamma"])
-        sv = self._support_vectors
+        gamma = float(self.arrays["gamma"])
+        sv = self.arrays["support_vectors"]
         # exp(-γ|x - s|²) = exp(x·(2γ s) - γ|s|²) · exp(-γ|x|²): one matrix product and one
         # in-place exp per call; the output scaling is folded into the coefficients.
         self._gamma = gamma
-        self._A = np.ascontiguousarray(2.0 * gamma * sv.T)
-        self._b = -gamma * np.einsum("ij,ij->i", sv, sv)
-        self._coef = self._dual_coef * scaling.y_scale
-        self._offset = self._intercept * scaling.y_scale + scaling.y_mean
+        self._sv_gain = np.ascontiguousarray(2.0 * gamma * sv.T)
+        self._sv_offset = -gamma * np.einsum("ij,ij->i", sv, sv)
+        self._coef = self.arrays["dual_coef"] * scaling.y_scale
+        self._offset = self.arrays["intercept"] * scaling.y_scale + scaling.y_mean
         self._x_gain = 1.0 / scaling.x_scale
         self._x_shift = -scaling.x_mean / scaling.x_scale
 
     def guess(self, r):
         x = np.asarray(r, dtype=float) * self._x_gain + self._x_shift
-        k = x @ self._A
-        k += self._b
+        k = x @ self._sv_gain
+        k += self._sv_offset
         np.exp(k, out=k)
         if x.ndim == 1:
             return (k @ self._coef) * np.exp(-self._gamma * (x @ x)) + self._offset
@@ -235,9 +237,10 @@ class MlpInitializer(_LearnedInitializer):
     array_names = ("W0", "b0", "W1", "b1", "W2", "b2")
 
     def guess(self, r):
-        h = np.tanh(self._inputs(r) @ self._W0 + self._b0)
-        h = np.tanh(h @ self._W1 + self._b1)
-        return self._outputs(h @ self._W2 + self._b2)
+        a = self.arrays
+        h = np.tanh(self._inputs(r) @ a["W0"] + a["b0"])
+        h = np.tanh(h @ a["W1"] + a["b1"])
+        return self._outputs(h @ a["W2"] + a["b2"])
 
     @classmethod
     def train(cls, geometry, workspace=None, parameters=None, seed=0):
@@ -283,7 +286,9 @@ def initializer_path(kind, geometry, directory=None):
 
 
 def shipped_path(kind):
-    return SHIPPED_DIR / f"default_{kind}.npz"
+    """The initializer shipped in the package (models/initializers/) for the default
+    platform."""
+    return model_file(f"initializers/default_{kind}.npz")
 
 
 def load_or_train(kind, geometry, workspace=None, log=None):

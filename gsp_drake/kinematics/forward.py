@@ -1,9 +1,7 @@
-"""Inverse kinematics, and forward kinematics by the paper's dual-quaternion
-Levenberg-Marquardt solve (Sec. 3.1) started from a learned initial guess.
+"""Forward kinematics by the paper's dual-quaternion Levenberg-Marquardt solve (Sec. 3.1,
+Eqs. 5-12) started from a learned initial guess (Sec. 3.1.2).
 
-Poses are p_BoPo_B (the platform origin in the base frame, m) and the unit quaternion
-(w, x, y, z) of R_BP. The dual quaternion is rho = [zeta; eta] with zeta the rotation
-quaternion and eta = 1/2 (0, p) ⊗ zeta.
+Poses and dual quaternions as in ``gsp_drake.kinematics.poses``.
 """
 
 import dataclasses
@@ -11,75 +9,15 @@ import math
 
 import numpy as np
 
-from gsp_drake import lm_kernels
-from gsp_drake.rotations import (
-    left_matrix,
-    quaternion_conjugate,
-    quaternion_multiply,
-    right_matrix,
-    rotation_matrix,
-)
-
-QUATERNION_NORM_TOLERANCE = 1e-6
-
-
-def _as_pose_arrays(position, quaternion):
-    position = np.asarray(position, dtype=float)
-    quaternion = np.asarray(quaternion, dtype=float)
-    if position.shape[-1:] != (3,):
-        raise ValueError(f"position must have shape (..., 3), got {position.shape}")
-    if quaternion.shape[-1:] != (4,):
-        raise ValueError(f"quaternion must have shape (..., 4) as (w, x, y, z), got "
-                         f"{quaternion.shape}")
-    if position.shape[:-1] != quaternion.shape[:-1]:
-        raise ValueError(f"position {position.shape} and quaternion {quaternion.shape} "
-                         "must share their leading (batch) shape")
-    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))):
-        raise ValueError("position and quaternion must be finite (got NaN or inf)")
-    norm = np.linalg.norm(quaternion, axis=-1)
-    if np.any(np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE):
-        worst = norm.flat[np.argmax(np.abs(norm - 1.0))]
-        raise ValueError(f"quaternion must be unit (|q| = 1 within "
-                         f"{QUATERNION_NORM_TOLERANCE}), got |q| = {worst:.9g}")
-    return position, quaternion
-
-
-def leg_vectors(geometry, position, quaternion):
-    """l_i = p_BoPo_B + R_BP p_PoBi_P - p_BoAi_B, shape (..., 6, 3)."""
-    position, quaternion = _as_pose_arrays(position, quaternion)
-    R_BP = rotation_matrix(quaternion)
-    p_BoBi_B = position[..., None, :] + np.einsum("...ij,kj->...ki", R_BP,
-                                                  geometry.platform_points)
-    return p_BoBi_B - geometry.base_points
-
-
-def inverse_kinematics(geometry, position, quaternion):
-    """Leg lengths r (..., 6) of the pose(s) (position (..., 3), quaternion (..., 4))."""
-    return np.linalg.norm(leg_vectors(geometry, position, quaternion), axis=-1)
-
-
-def dual_quaternion(position, quaternion):
-    """rho = [zeta; eta] (..., 8) of a pose."""
-    position, quaternion = _as_pose_arrays(position, quaternion)
-    p_hat = np.concatenate([np.zeros(position.shape[:-1] + (1,)), position], axis=-1)
-    return np.concatenate([quaternion, 0.5 * quaternion_multiply(p_hat, quaternion)], axis=-1)
-
-
-def pose_from_dual_quaternion(rho):
-    """(position, unit quaternion with w >= 0) from rho (..., 8); zeta is normalised first."""
-    rho = np.asarray(rho, dtype=float)
-    norm = np.linalg.norm(rho[..., :4], axis=-1, keepdims=True)
-    zeta = rho[..., :4] / norm
-    eta = rho[..., 4:] / norm
-    position = 2.0 * quaternion_multiply(eta, quaternion_conjugate(zeta))[..., 1:]
-    sign = np.where(zeta[..., :1] < 0, -1.0, 1.0)
-    return position, zeta * sign
+from gsp_drake.kinematics import lm_kernels
+from gsp_drake.kinematics.initializers import Initializer, load_or_train
+from gsp_drake.kinematics.rotations import left_matrix, right_matrix
 
 
 def fk_quadratic_forms(geometry):
     """Q (8, 8, 8) with the FK equations F_k(rho) = 1/2 rho' Q_k rho - c_k, k = 0..7.
 
-    Rows 0..5 are the legs (Q_i = 2 M_i, c_i = r_i^2, §3 of the equations note), row 6 is
+    Rows 0..5 are the legs (Q_i = 2 M_i, c_i = r_i^2, paper Sec. 3.1.2), row 6 is
     |zeta|^2 - 1 (Q_6 = M_7, c_6 = 1) and row 7 is zeta . eta (Q_7 = M_8, c_7 = 0). The
     Jacobian row of F_k is (Q_k rho)'.
     """
@@ -180,8 +118,6 @@ class ForwardKinematics:
 
     def __init__(self, geometry, initializer="svr", *, tolerance=1e-10, max_iterations=50,
                  workspace=None, log=None):
-        from gsp_drake.initializers import Initializer, load_or_train
-
         self.geometry = geometry
         if isinstance(initializer, Initializer):
             initializer.check_geometry(geometry)

@@ -1,0 +1,197 @@
+"""The closed-loop Diagram of a scenario and running it.
+
+    plant --state--> leg_sensors --r, ṙ--> controller --leg_forces--> plant
+    leg_sensors --r--> FkEstimator --pose_estimate--> LegSpaceDynamicsSystem --> controller
+    DesiredLegTrajectory --r_g, ṙ_g, r̈_g--> controller
+    PlatformDisturbance --spatial_forces--> plant
+    plant --state--> LoopClosureWatchdog --loop_closure_gaps--> logger
+
+Everything that defines a run is in the Diagram or its Context: the simulated plant's masses
+(the scenario's mass mismatch), its assembled initial state, the FK warm start (discrete
+state), the controller's parameters and the disturbance (numeric parameters). A run with other
+values needs a new Context, not a new Diagram.
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.multibody.tree import SpatialInertia
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+
+from gsp_drake.control.base import LegController
+from gsp_drake.control.registry import make_controller
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.kinematics.trajectories import PoseTrajectory
+from gsp_drake.model.plant import GspPlant, add_gsp
+from gsp_drake.simulation.desired_trajectory import DesiredLegTrajectory
+from gsp_drake.simulation.disturbance import PlatformDisturbance
+from gsp_drake.simulation.dynamics_model import LegSpaceDynamicsSystem
+from gsp_drake.simulation.estimator import FkEstimator
+from gsp_drake.simulation.scenarios import ScenarioConfig
+from gsp_drake.simulation.sensors import make_leg_sensors
+from gsp_drake.simulation.watchdog import LoopClosureWatchdog
+
+LOOP_GAP_LIMIT_M = 1e-3
+
+
+@dataclasses.dataclass
+class ClosedLoop:
+    """A built closed loop: the Diagram, handles to its systems, its loggers (by signal name)
+    and the scenario it was built for. ``gsp`` is the simulated plant (masses scaled by the
+    scenario's ``uncertainty.mass_scale``); ``geometry`` is the nominal platform of the
+    controllers' model."""
+
+    diagram: Diagram
+    gsp: GspPlant
+    geometry: GspGeometry
+    controller: LegController
+    controller_name: str
+    estimator: FkEstimator | None
+    dynamics_model: LegSpaceDynamicsSystem | None
+    trajectory: DesiredLegTrajectory
+    disturbance: PlatformDisturbance
+    watchdog: LoopClosureWatchdog
+    loggers: dict[str, VectorLogSink]
+    scenario: ScenarioConfig
+
+    def set_mass_scale(self, root_context: Context, scale: float):
+        """Makes every body of the simulated plant ``scale`` x the nominal masses and inertias
+        in ``root_context`` (the scenario's value is the default)."""
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"mass scale must be positive and finite, got {scale}")
+        ratio = float(scale) / self.scenario.uncertainty.mass_scale
+        plant_context = self.gsp.plant.GetMyMutableContextFromRoot(root_context)
+        for body in [self.gsp.platform, *self.gsp.lower, *self.gsp.upper]:
+            M = body.default_spatial_inertia()
+            body.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia(
+                ratio * M.get_mass(), M.get_com(), M.get_unit_inertia()))
+
+    def mass_scale(self, root_context: Context) -> float:
+        """The simulated platform's mass over the nominal one, as held in ``root_context``."""
+        plant_context = self.gsp.plant.GetMyContextFromRoot(root_context)
+        return self.gsp.platform.get_mass(plant_context) / self.geometry.platform_mass
+
+
+def check_within_stroke(trajectory: PoseTrajectory, scenario: ScenarioConfig):
+    """ValueError if the desired leg lengths leave the stroke at any step of the scenario."""
+    low, high = trajectory.geometry.stroke_limits
+    for t in np.arange(0.0, scenario.duration + 0.5 * scenario.time_step, scenario.time_step):
+        r = trajectory.evaluate(t)[0]
+        if r.min() < low or r.max() > high:
+            raise ValueError(f"scenario {scenario.name}: the desired leg lengths leave the stroke "
+                             f"{trajectory.geometry.stroke_limits} m at t = {t:.3f} s "
+                             f"({np.round(r, 4)} m)")
+
+
+def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
+                      geometry: GspGeometry | None = None,
+                      with_estimator: bool | None = None) -> ClosedLoop:
+    """The Diagram of ``scenario`` with ``controller`` (a registry name or a
+    ``LegController``) on the platform ``geometry`` (default Table 1).
+
+    The FK estimator and the model are built when the controller's ``uses_model`` says so
+    (``with_estimator=True`` adds them anyway, e.g. to log the estimate under PD).
+    """
+    geometry = geometry or GspGeometry.default()
+    if isinstance(controller, str):
+        name = controller
+        controller = make_controller(controller)
+    else:
+        name = type(controller).__name__
+    if not isinstance(controller, LegController):
+        raise ValueError(f"controller must be a LegController or a name, got {controller!r}")
+    if with_estimator is None:
+        with_estimator = controller.uses_model
+    elif controller.uses_model and not with_estimator:
+        raise ValueError(f"{name} uses the dynamics model: it needs the FK estimator")
+    desired = PoseTrajectory(geometry, scenario.trajectory)
+    check_within_stroke(desired, scenario)
+    h = scenario.time_step
+    builder = DiagramBuilder()
+    gsp = add_gsp(builder, geometry.with_mass_scale(scenario.uncertainty.mass_scale),
+                  time_step=h)
+    gsp.set_default_pose(geometry.home_position, geometry.home_quaternion)
+    plant = gsp.plant
+    sensors = builder.AddSystem(make_leg_sensors(gsp))
+    builder.Connect(plant.get_state_output_port(), sensors.GetInputPort("plant_state"))
+    trajectory = builder.AddNamedSystem("desired_trajectory", DesiredLegTrajectory(desired))
+    controller.bind_time_step(h)
+    builder.AddNamedSystem("controller", controller)
+    builder.Connect(sensors.GetOutputPort("leg_lengths"), controller.leg_lengths_input)
+    builder.Connect(sensors.GetOutputPort("leg_velocities"), controller.leg_velocities_input)
+    builder.Connect(trajectory.desired_leg_lengths_output, controller.desired_leg_lengths_input)
+    builder.Connect(trajectory.desired_leg_velocities_output,
+                    controller.desired_leg_velocities_input)
+    builder.Connect(trajectory.desired_leg_accelerations_output,
+                    controller.desired_leg_accelerations_input)
+    estimator = dynamics = None
+    if with_estimator:
+        estimator = builder.AddNamedSystem(
+            "fk_estimator", FkEstimator(geometry, period=h, mode=scenario.fk_mode))
+        builder.Connect(sensors.GetOutputPort("leg_lengths"), estimator.leg_lengths_input)
+        dynamics = builder.AddNamedSystem("dynamics_model", LegSpaceDynamicsSystem(geometry))
+        builder.Connect(estimator.pose_estimate_output, dynamics.pose_estimate_input)
+        builder.Connect(sensors.GetOutputPort("leg_velocities"), dynamics.leg_velocities_input)
+        builder.Connect(dynamics.leg_space_dynamics_output, controller.leg_space_dynamics_input)
+    builder.Connect(controller.leg_forces_output, plant.get_actuation_input_port())
+    disturbance = builder.AddNamedSystem("disturbance",
+                                         PlatformDisturbance(gsp, scenario.disturbance))
+    builder.Connect(disturbance.spatial_forces_output,
+                    plant.get_applied_spatial_force_input_port())
+    watchdog = builder.AddNamedSystem("loop_closure_watchdog",
+                                      LoopClosureWatchdog(gsp, period=h, limit=LOOP_GAP_LIMIT_M))
+    builder.Connect(plant.get_state_output_port(), watchdog.plant_state_input)
+    logged = {
+        "leg_lengths": sensors.GetOutputPort("leg_lengths"),
+        "leg_velocities": sensors.GetOutputPort("leg_velocities"),
+        "desired_leg_lengths": trajectory.desired_leg_lengths_output,
+        "desired_leg_velocities": trajectory.desired_leg_velocities_output,
+        "desired_pose": trajectory.desired_pose_output,
+        "leg_forces": controller.leg_forces_output,
+        "plant_state": plant.get_state_output_port(),
+        "disturbance": disturbance.disturbance_output,
+        "loop_closure_gaps": watchdog.loop_closure_gaps_output,
+    }
+    if estimator is not None:
+        logged["pose_estimate"] = estimator.pose_estimate_output
+        logged["fk_status"] = estimator.fk_status_output
+    loggers = {key: LogVectorOutput(port, builder, publish_period=h)
+               for key, port in logged.items()}
+    diagram = builder.Build()
+    diagram.set_name(f"gsp_{scenario.name}_{name}")
+    return ClosedLoop(diagram=diagram, gsp=gsp, geometry=geometry, controller=controller,
+                      controller_name=name, estimator=estimator, dynamics_model=dynamics,
+                      trajectory=trajectory, disturbance=disturbance, watchdog=watchdog,
+                      loggers=loggers, scenario=scenario)
+
+
+@dataclasses.dataclass
+class Run:
+    """A finished run: logged signals by name (``time`` first, then one row per step) and the
+    wall time of ``AdvanceTo``."""
+
+    loop: ClosedLoop
+    signals: dict[str, np.ndarray]
+    wall_time_s: float
+
+
+def simulate(loop: ClosedLoop, context: Context | None = None) -> Run:
+    """Runs the loop's scenario with Drake's Simulator from ``context`` (default: the
+    Diagram's default Context: home pose at rest, the scenario's values) and collects the
+    logs. Raises RuntimeError naming the time and the signal if the run diverges (FK failure,
+    non-finite force, loop gap above 1 mm)."""
+    context = context or loop.diagram.CreateDefaultContext()
+    simulator = Simulator(loop.diagram, context)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(loop.scenario.duration)
+    wall = time.perf_counter() - start
+    signals = {}
+    for key, logger in loop.loggers.items():
+        log = logger.FindLog(context)
+        signals["time"] = log.sample_times().copy()
+        signals[key] = log.data().T.copy()
+    return Run(loop=loop, signals=signals, wall_time_s=wall)

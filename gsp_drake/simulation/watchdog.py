@@ -1,0 +1,43 @@
+"""The loop-closure watchdog: logs the compliant ball constraints' gaps and stops a diverging
+run at the step it diverges."""
+
+from pydrake.systems.framework import LeafSystem
+
+from gsp_drake.model.plant import GspPlant
+
+
+class LoopClosureWatchdog(LeafSystem):
+    """``loop_closure_gaps`` (6, m) from the plant state (compiled kernel,
+    ``GspPlant.loop_closure_gaps_from_positions``), checked every ``period`` s: a gap above
+    ``limit`` (m) raises RuntimeError naming the time and the gap.
+
+    .. pydrake_system::
+
+        name: LoopClosureWatchdog
+        input_ports:
+        - plant_state
+        output_ports:
+        - loop_closure_gaps
+    """
+
+    def __init__(self, gsp: GspPlant, period: float, limit: float = 1e-3):
+        super().__init__()
+        self.limit = float(limit)
+        self._gsp = gsp
+        self._nq = gsp.plant.num_positions()
+        self.plant_state_input = self.DeclareVectorInputPort(
+            "plant_state", gsp.plant.num_multibody_states())
+        self.loop_closure_gaps_output = self.DeclareVectorOutputPort(
+            "loop_closure_gaps", 6, self._calc_gaps,
+            prerequisites_of_calc={self.plant_state_input.ticket()})
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._check)
+
+    def _calc_gaps(self, context, output):
+        x = self.plant_state_input.Eval(context)
+        output.SetFromVector(self._gsp.loop_closure_gaps_from_positions(x[:self._nq]))
+
+    def _check(self, context):
+        gap = self.loop_closure_gaps_output.Eval(context).max()
+        if not gap <= self.limit:
+            raise RuntimeError(f"the loop-closure gap reached {gap:.3g} m at t = "
+                               f"{context.get_time():.4f} s: the simulation diverged")
