@@ -139,14 +139,19 @@ class GspGeometry:
 
     def with_mass_scale(self, scale):
         """The same platform with every mass and rotational inertia (platform and leg
-        sections) times ``scale``: the simulated plant of a mass-mismatch scenario."""
+        sections) times ``scale``: the simulated plant of a mass-mismatch scenario. Each body
+        keeps its unit inertia I · (1/m), computed as Drake's parser does, so the plant equals
+        the nominal one with its masses scaled in a Context to the last bit."""
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"mass scale must be positive and finite, got {scale}")
+        platform_mass = scale * self.platform_mass
+        leg_section_mass = scale * self.leg_section_mass
         return dataclasses.replace(
-            self, platform_mass=scale * self.platform_mass,
-            platform_inertia=scale * self.platform_inertia,
-            leg_section_mass=scale * self.leg_section_mass,
-            leg_section_inertia=scale * self.leg_section_inertia)
+            self, platform_mass=platform_mass,
+            platform_inertia=self.platform_inertia * (1.0 / self.platform_mass) * platform_mass,
+            leg_section_mass=leg_section_mass,
+            leg_section_inertia=self.leg_section_inertia * (1.0 / self.leg_section_mass)
+            * leg_section_mass)
 
     @property
     def home_quaternion(self):

@@ -9,11 +9,10 @@ import argparse
 import time
 
 import numpy as np
-from gsp_drake.station import build_station, simulate
 from pydrake.systems.analysis import Simulator
 
 from gsp_drake.model import make_plant
-from gsp_drake.simulation.scenarios import load_scenario
+from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
 
 
 def plant_alone(duration):
@@ -41,9 +40,9 @@ def main():
     scenario = load_scenario(args.scenario)
     walls = {"plant_alone": [plant_alone(scenario.duration) for _ in range(args.repeats)]}
     for name in ("pd", "finite_time_smc"):
-        station = build_station(scenario, name)
-        simulate(station)  # warm-up: compiled kernels, caches
-        walls[name] = [simulate(station).wall_time_s for _ in range(args.repeats)]
+        loop = build_closed_loop(scenario, name)
+        simulate(loop)  # warm-up: compiled kernels, caches
+        walls[name] = [simulate(loop).wall_time_s for _ in range(args.repeats)]
     for name, values in walls.items():
         median = float(np.median(values))
         print(f"{name:<16} AdvanceTo median {median:.3f} s for {scenario.duration} s simulated: "

@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 from gsp_drake.cli import main
 from gsp_drake.geometry import GspGeometry
@@ -42,7 +43,25 @@ def test_bad_arguments_are_refused(tmp_path, capsys):
     assert "gsp-drake: error:" in capsys.readouterr().err
 
 
-def test_console_script_runs():
-    done = subprocess.run([sys.executable, "-m", "gsp_drake.cli", "--help"],
-                          capture_output=True, text=True, check=True)
-    assert "fk-benchmark" in done.stdout
+def test_the_installed_console_script_runs_a_simulation(tmp_path):
+    """The ``gsp-drake`` entry point the install put beside this Python, from another folder."""
+    script = Path(sys.executable).with_name("gsp-drake")
+    assert script.exists(), f"no gsp-drake entry point beside {sys.executable}"
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(model_scenario("vertical_lift").replace("duration: 2.0",
+                                                                "duration: 0.1"))
+    done = subprocess.run([str(script), "simulate", "--scenario", str(scenario),
+                           "--controller", "pd", "--out", "out"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((tmp_path / "out" / "short_pd.json").read_text())
+    assert metrics["simulated_time_s"] == 0.1
+    refused = subprocess.run([str(script), "simulate", "--scenario", "hover", "--controller",
+                              "pd"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert refused.returncode == 2 and "unknown scenario 'hover'" in refused.stderr
+
+
+def model_scenario(name):
+    from gsp_drake.resources import scenario_dir
+
+    return (scenario_dir() / f"{name}.yaml").read_text()

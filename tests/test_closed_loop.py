@@ -199,8 +199,23 @@ def test_reproduce_writes_metrics_tables_and_figures(tmp_path):
     assert "| Prop SM |" in table and "0.0105" in table  # ours beside the paper's
     assert (tmp_path / "tables.csv").read_text().count("paper") == 12
     for k in range(5, 15):
-        assert len(list(tmp_path.glob(f"fig{k:02d}_*.png"))) == 1
+        (figure,) = tmp_path.glob(f"fig{k:02d}_*.png")
+        _assert_drawn(figure)
+    _assert_drawn(tmp_path / "fk_study.png")
     assert (tmp_path / "fk_study.json").exists()
+
+
+def _assert_drawn(path):
+    """A figure with drawn content: a real image, mostly not background, in several colours
+    (a curve per controller), not a blank or single-colour canvas."""
+    import matplotlib.image
+
+    pixels = matplotlib.image.imread(path)[..., :3]
+    assert pixels.shape[0] > 300 and pixels.shape[1] > 600, path.name
+    ink = np.any(pixels < 0.9, axis=-1)
+    assert ink.mean() > 0.03, f"{path.name} is almost blank"
+    colours = {tuple(c) for c in np.round(pixels[ink] * 8).astype(int)[::7]}
+    assert len(colours) >= 6, f"{path.name} has {len(colours)} colours"
 
 
 def test_a_model_based_controller_needs_the_estimator():

@@ -1,4 +1,4 @@
-"""The paper's metrics (§9 of the equations note) and a few more, from a finished run."""
+"""The paper's metrics (Sec. 4.2, Tables 2 and 3) and a few more, from a finished run."""
 
 import numpy as np
 

@@ -1,0 +1,82 @@
+"""The package's layers: each module imports gsp_drake only from its own layer or the layers
+below it (imports inside functions included), and nothing imports in a circle."""
+
+import ast
+import graphlib
+from pathlib import Path
+
+import gsp_drake
+
+PACKAGE = Path(gsp_drake.__file__).resolve().parent
+# Bottom to top; the README's "Layout" section states the same rule.
+LAYERS = ["resources", "geometry", "kinematics", "model", "control", "simulation", "study",
+          "cli"]
+
+
+def _module_name(path):
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path):
+    """Every gsp_drake module ``path`` imports, anywhere in the file."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names if a.name.startswith("gsp_drake"))
+        elif isinstance(node, ast.ImportFrom) and node.module and \
+                node.module.startswith("gsp_drake"):
+            found.add(node.module)
+            # "from gsp_drake.study import cases" imports the module gsp_drake.study.cases
+            found.update(f"{node.module}.{a.name}" for a in node.names
+                         if (PACKAGE.parent / f"{node.module}.{a.name}".replace(".", "/")
+                             ).with_suffix(".py").exists())
+    return found
+
+
+def _layer(module):
+    parts = module.split(".")
+    if len(parts) == 1:
+        return None  # the package's own __init__: the public names, above every layer
+    return LAYERS.index(parts[1])
+
+
+def _graph():
+    modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    return {name: {i for i in _imports(path) if i in modules} for name, path in modules.items()}
+
+
+def test_every_module_belongs_to_a_layer():
+    for module in _graph():
+        parts = module.split(".")
+        assert len(parts) == 1 or parts[1] in LAYERS + ["data"], module
+
+
+def test_imports_go_down_the_layers_only():
+    wrong = []
+    for module, imported in _graph().items():
+        if _layer(module) is None:
+            continue
+        for target in imported:
+            if target == "gsp_drake":
+                wrong.append(f"{module} imports the package top level")
+            elif _layer(target) > _layer(module):
+                wrong.append(f"{module} ({LAYERS[_layer(module)]}) imports {target} "
+                             f"({LAYERS[_layer(target)]})")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_no_import_cycle():
+    graph = _graph()
+    # A package's __init__ re-exports its modules; an edge module -> its own package is the
+    # package being imported first, not a cycle of the code.
+    edges = {m: {t for t in imported if not m.startswith(t + ".")}
+             for m, imported in graph.items()}
+    graphlib.TopologicalSorter(edges).prepare()  # raises CycleError naming the circle
+
+
+def test_the_rule_catches_an_upward_import(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f():\n    from gsp_drake.study.cases import run_case\n")
+    assert "gsp_drake.study.cases" in _imports(bad)

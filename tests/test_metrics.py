@@ -1,0 +1,52 @@
+"""``tracking_metrics`` on hand-made signals with hand-computed values (its convergence
+definition fills a column of the paper's Table 2)."""
+
+import numpy as np
+import pytest
+
+from gsp_drake.study.metrics import tracking_metrics
+
+
+def test_average_effort_variation_and_peak():
+    h = 0.01
+    time = np.arange(0.0, 2.0 + h / 2, h)  # 201 samples, final 1 s = the last 100
+    e1 = np.zeros((201, 6))
+    e1[:, 0] = np.where(time < 1.0, 0.5, -0.2)  # final window: |e1| = 0.2
+    e1[-1, 0] = 0.8  # one peak in it
+    e1[:, 1] = np.linspace(-1.0, 1.0, 201)
+    forces = np.zeros((201, 6))
+    forces[:, 2] = 3.0
+    forces[::2, 3] = 1.0  # 1, 0, 1, 0, ...: 200 jumps of 1 N
+    m = tracking_metrics(time, e1, forces, h, convergence_run=10)
+    final = slice(101, 201)
+    assert m["average_tracking_error_m"][0] == pytest.approx((99 * 0.2 + 0.8) / 100)
+    assert m["average_tracking_error_m"][1] == pytest.approx(np.abs(e1[final, 1]).mean())
+    assert m["peak_tracking_error_final_1s_m"][0] == 0.8
+    assert m["control_effort_N2s"][2] == pytest.approx(201 * 9.0 * h)
+    assert m["control_effort_N2s"][3] == pytest.approx(101 * 1.0 * h)
+    assert m["force_total_variation_N"][3] == pytest.approx(200.0)
+    assert m["force_total_variation_N"][2] == 0.0
+
+
+def test_convergence_is_the_first_step_of_a_long_enough_run_below_twice_the_average():
+    h = 1e-3
+    n = 2001
+    time = np.arange(n) * h
+    e1 = np.full((n, 6), 1e-3)  # every leg's final average is 1e-3, threshold 2e-3
+    e1[:300, 0] = 1.0  # leg 1: above until step 300, then below for good
+    e1[:300, 1] = 1.0
+    e1[350:420, 1] = 1.0  # leg 2: a 50-step dip below (< 100) then above again until 420
+    e1[:, 2] = 1e-3
+    e1[::150, 2] = 5e-3  # leg 3: a spike every 150 steps, runs of 149 below: from step 1
+    e1[:, 3] = 1e-3
+    e1[::50, 3] = 5e-3  # leg 4: runs of 49 steps only -> never converges
+    m = tracking_metrics(time, e1, np.zeros((n, 6)), h)
+    steps = m["convergence_time_steps"]
+    assert steps[0] == 300
+    assert steps[1] == 420
+    assert steps[2] == 1
+    assert steps[3] is None
+    assert steps[4] == 0 and steps[5] == 0  # below from the start
+    # The threshold really is twice the leg's own final average: leg 4's average includes
+    # its spikes, (49 * 1e-3 + 5e-3) / 50 over the final second.
+    assert m["average_tracking_error_m"][3] == pytest.approx((980 * 1e-3 + 20 * 5e-3) / 1000)
