@@ -179,6 +179,7 @@ def test_cli_simulate_writes_metrics_signals_and_plot(tmp_path):
     assert stem.with_suffix(".png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_reproduce_writes_metrics_tables_and_figures(tmp_path):
     import json
 

@@ -1,4 +1,4 @@
-"""The leg-space dynamics model A(r) r̈ + B(r, ṙ) ṙ + C(r) = f + τ (paper Sec. 2, Eq. (1)),
+"""The leg-space dynamics model A(r) r̈ + B(r, ṙ) ṙ + C(r) = f + τ (paper Sec. 2),
 derived from a control-model MultibodyPlant of the same SDF.
 
 The closed chain has the six leg lengths as independent coordinates: every velocity is
