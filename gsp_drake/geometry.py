@@ -30,9 +30,10 @@ _SCALARS = (
 
 
 def _geometry_file_schema():
-    """The YAML schema of a geometry file: GspGeometry's fields, each optional."""
+    """The YAML schema of a geometry file: GspGeometry's fields, each optional (None: the
+    Table 1 value)."""
     return dataclasses.make_dataclass("GeometryFile", [
-        (f.name, np.ndarray if f.name in _ARRAY_SHAPES else float, None)
+        (f.name, (np.ndarray if f.name in _ARRAY_SHAPES else float) | None, None)
         for f in dataclasses.fields(GspGeometry)])
 
 
@@ -40,7 +41,7 @@ def _read_geometry_file(path):
     path = Path(path)
     try:
         loaded = yaml_load_typed(schema=_geometry_file_schema(), filename=str(path))
-    except (RuntimeError, OSError) as error:
+    except (RuntimeError, OSError, TypeError, ValueError) as error:
         raise ValueError(f"cannot read the geometry file {path}: {error}") from None
     return {k: v for k, v in dataclasses.asdict(loaded).items() if v is not None}
 
