@@ -113,22 +113,39 @@ def test_fk_estimator_modes_agree_and_unreachable_lengths_stop(geometry, poses):
         out = []
         for system, context in zip((warm, cold), contexts):
             system.leg_lengths_input.FixValue(context, r)
+            # One step of the estimator: its periodic update solves and holds the solution.
+            context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
             out.append((system.pose_estimate_output.Eval(context),
                         system.fk_status_output.Eval(context)))
         np.testing.assert_allclose(out[0][0][:3], track[k], atol=1e-10)
         np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-10)
+        assert out[0][1][0] == 1.0 and out[0][1][2] <= 1e-10
         if k > 0:
-            assert out[0][1][1] <= 2  # warm started from the stored solution
-        # The warm start is the estimator's discrete state, stored by its periodic update.
-        contexts[0].SetDiscreteState(warm.EvalUniquePeriodicDiscreteUpdate(contexts[0]))
-        stored = contexts[0].get_discrete_state_vector().CopyToVector()
-        assert stored[8] == 1.0
+            assert out[0][1][1] <= 2  # warm started from the held solution
+            assert out[1][1][1] >= out[0][1][1]  # the SVR guess is farther than the warm one
+        # The warm start is the estimator's discrete state: the held solution.
         expected = dual_quaternion(track[k], q[0])
         expected *= np.sign(expected[0])
-        np.testing.assert_allclose(stored[:8], expected, atol=1e-9)
-    warm.get_input_port().FixValue(contexts[0], np.array([0.2, 3.0, 0.2, 3.0, 0.2, 3.0]))
+        stored = contexts[0].get_discrete_state(2).CopyToVector()
+        np.testing.assert_allclose(stored, expected, atol=1e-9)
+    warm.leg_lengths_input.FixValue(contexts[0], np.array([0.2, 3.0, 0.2, 3.0, 0.2, 3.0]))
     with pytest.raises(RuntimeError, match="no pose for the measured leg lengths"):
-        warm.GetOutputPort("pose_estimate").Eval(contexts[0])
+        warm.EvalUniquePeriodicDiscreteUpdate(contexts[0])
+
+
+def test_the_estimate_is_the_pose_of_the_same_steps_leg_lengths():
+    """No delay in the loop: at every logged step the held estimate is FK of the leg lengths
+    of that step (the discrete plant advances before the estimator's update)."""
+    from gsp_drake.kinematics import inverse_kinematics
+
+    scenario = load_scenario("complex_trajectory")
+    scenario.duration = 0.3
+    loop = build_closed_loop(scenario, "finite_time_smc")
+    s = simulate(loop).signals
+    r_of_estimate = inverse_kinematics(loop.geometry, s["pose_estimate"][:, :3],
+                                       s["pose_estimate"][:, 3:])
+    np.testing.assert_allclose(r_of_estimate, s["leg_lengths"], atol=1e-9)
+    assert np.abs(np.diff(s["leg_lengths"], axis=0)).max() > 1e-5  # a delay would show
 
 
 def test_scenarios_load_and_bad_ones_are_refused(tmp_path):

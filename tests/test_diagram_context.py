@@ -109,29 +109,33 @@ def load_scenario_path(name):
 
 
 def test_desired_trajectory_ports_are_consistent_derivatives():
-    loop = build_closed_loop(_scenario(), "pd")
+    """The ports the controller reads, at the loop's steps: each derivative port against
+    central differences of the port below it (error O(h²): ~1e-6 here)."""
+    loop = build_closed_loop(_scenario(duration=2.0), "pd")
     system = loop.trajectory
     context = system.CreateDefaultContext()
-    dt = 1e-5
+    h = loop.scenario.time_step
 
-    def at(t, port):
-        context.SetTime(t)
-        return port.Eval(context).copy()
+    def at(k, name):
+        context.SetTime(k * h)
+        return system.GetOutputPort(name).Eval(context).copy()
 
-    for t in (0.1, 0.37, 0.8, 1.55):
-        r = [at(t + k * dt, system.desired_leg_lengths_output) for k in (-1, 1)]
-        v = [at(t + k * dt, system.desired_leg_velocities_output) for k in (-1, 0, 1)]
-        a = at(t, system.desired_leg_accelerations_output)
-        np.testing.assert_allclose(v[1], (r[1] - r[0]) / (2 * dt), atol=1e-8)
-        np.testing.assert_allclose(a, (v[2] - v[0]) / (2 * dt), atol=1e-5)
-        assert np.abs(v[1]).max() > 1e-3  # the trajectory moves
-    # The desired pose port goes through the same sample: IK of it is the length port.
+    for k in (100, 370, 800, 1550):
+        r = [at(k + j, "desired_leg_lengths") for j in (-1, 1)]
+        v = [at(k + j, "desired_leg_velocities") for j in (-1, 0, 1)]
+        a = at(k, "desired_leg_accelerations")
+        np.testing.assert_allclose(v[1], (r[1] - r[0]) / (2 * h), atol=1e-5)
+        np.testing.assert_allclose(a, (v[2] - v[0]) / (2 * h), atol=1e-4)
+        assert np.abs(v[1]).max() > 1e-2 and np.abs(a).max() > 0.1  # the trajectory moves
+        # The exact samples at the steps (the kernel, itself tested against Drake's IK).
+        np.testing.assert_array_equal(at(k, "desired_leg_lengths"),
+                                      loop.desired.desired_leg_lengths[k])
+    # The desired pose port: IK of it is the length port.
     from gsp_drake.kinematics import inverse_kinematics
 
-    context.SetTime(0.5)
-    pose = system.desired_pose_output.Eval(context)
+    pose = at(500, "desired_pose")
     np.testing.assert_allclose(inverse_kinematics(loop.geometry, pose[:3], pose[3:]),
-                               system.desired_leg_lengths_output.Eval(context), atol=1e-14)
+                               at(500, "desired_leg_lengths"), atol=1e-14)
 
 
 def test_adaptive_pid_updates_at_the_scenarios_time_step():

@@ -15,10 +15,9 @@ from gsp_drake.study.paper import CASES
 REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_metrics.json").read_text())
 SMOOTH = {"pd", "adaptive_pid"}
 # Per-leg metrics compared leg by leg: to 1e-9 relative for the smooth controllers, 1 % for the
-# sliding-mode ones (chattering amplifies round-off). The saturation variant (δ = 1e-6, a
-# linear gain of 5e7 near the surface) amplifies it much more: on the old code itself a 1e-15
-# relative change of the mass scale moves its per-leg average error by up to 12 % and the
-# six-leg mean by 5.6 %, so it is compared on six-leg means to 10 %.
+# sliding-mode ones (chattering amplifies round-off; the saturation variant, a linear gain of
+# 5e7 near the surface, most: on the old code a 1e-15 relative change of the mass scale moved
+# its per-leg average error by up to 12 %).
 PER_LEG = ("average_tracking_error_m", "control_effort_N2s", "force_total_variation_N",
            "peak_tracking_error_final_1s_m")
 
@@ -35,10 +34,7 @@ def test_metrics_match_the_reference(case, name):
     reference = REFERENCE["metrics"][case][name]
     for key in PER_LEG:
         ours, theirs = np.array(metrics[key]), np.array(reference[key])
-        if name == "finite_time_smc_sat":
-            np.testing.assert_allclose(ours.mean(), theirs.mean(), rtol=0.10, err_msg=key)
-        else:
-            np.testing.assert_allclose(ours, theirs, rtol=_tolerance(name), err_msg=key)
+        np.testing.assert_allclose(ours, theirs, rtol=_tolerance(name), err_msg=key)
     if name in SMOOTH:
         assert metrics["convergence_time_steps"] == reference["convergence_time_steps"]
     np.testing.assert_allclose(metrics["max_loop_closure_violation_m"],

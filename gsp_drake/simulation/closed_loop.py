@@ -26,7 +26,7 @@ from gsp_drake.control.registry import make_controller
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.model.plant import GspPlant, add_gsp
-from gsp_drake.simulation.desired_trajectory import DesiredLegTrajectory
+from gsp_drake.simulation.desired_trajectory import DesiredSamples, make_desired_trajectory
 from gsp_drake.simulation.disturbance import PlatformDisturbance
 from gsp_drake.simulation.dynamics_model import LegSpaceDynamicsSystem
 from gsp_drake.simulation.estimator import FkEstimator
@@ -51,7 +51,8 @@ class ClosedLoop:
     controller_name: str
     estimator: FkEstimator | None
     dynamics_model: LegSpaceDynamicsSystem | None
-    trajectory: DesiredLegTrajectory
+    trajectory: Diagram
+    desired: DesiredSamples
     disturbance: PlatformDisturbance
     watchdog: LoopClosureWatchdog
     loggers: dict[str, VectorLogSink]
@@ -75,15 +76,22 @@ class ClosedLoop:
         return self.gsp.platform.get_mass(plant_context) / self.geometry.platform_mass
 
 
-def check_within_stroke(trajectory: PoseTrajectory, scenario: ScenarioConfig):
+def run_steps(scenario: ScenarioConfig) -> int:
+    """How many steps of ``time_step`` the scenario's duration takes."""
+    return int(round(scenario.duration / scenario.time_step))
+
+
+def check_within_stroke(desired: DesiredSamples, geometry: GspGeometry,
+                        scenario: ScenarioConfig):
     """ValueError if the desired leg lengths leave the stroke at any step of the scenario."""
-    low, high = trajectory.geometry.stroke_limits
-    for t in np.arange(0.0, scenario.duration + 0.5 * scenario.time_step, scenario.time_step):
-        r = trajectory.evaluate(t)[0]
-        if r.min() < low or r.max() > high:
-            raise ValueError(f"scenario {scenario.name}: the desired leg lengths leave the stroke "
-                             f"{trajectory.geometry.stroke_limits} m at t = {t:.3f} s "
-                             f"({np.round(r, 4)} m)")
+    low, high = geometry.stroke_limits
+    r = desired.desired_leg_lengths
+    outside = np.flatnonzero((r.min(axis=1) < low) | (r.max(axis=1) > high))
+    if outside.size:
+        k = outside[0]
+        raise ValueError(f"scenario {scenario.name}: the desired leg lengths leave the stroke "
+                         f"{geometry.stroke_limits} m at t = {desired.time[k]:.3f} s "
+                         f"({np.round(r[k], 4)} m)")
 
 
 def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
@@ -107,9 +115,11 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
         with_estimator = controller.uses_model
     elif controller.uses_model and not with_estimator:
         raise ValueError(f"{name} uses the dynamics model: it needs the FK estimator")
-    desired = PoseTrajectory(geometry, scenario.trajectory)
-    check_within_stroke(desired, scenario)
     h = scenario.time_step
+    # One step past the end: the Simulator evaluates the last step's outputs at t_end.
+    desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory), h,
+                                      run_steps(scenario) + 1)
+    check_within_stroke(desired, geometry, scenario)
     builder = DiagramBuilder()
     gsp = add_gsp(builder, geometry.with_mass_scale(scenario.uncertainty.mass_scale),
                   time_step=h)
@@ -117,16 +127,13 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
     plant = gsp.plant
     sensors = builder.AddSystem(make_leg_sensors(gsp))
     builder.Connect(plant.get_state_output_port(), sensors.GetInputPort("plant_state"))
-    trajectory = builder.AddNamedSystem("desired_trajectory", DesiredLegTrajectory(desired))
+    trajectory = builder.AddSystem(make_desired_trajectory(desired))
     controller.bind_time_step(h)
     builder.AddNamedSystem("controller", controller)
     builder.Connect(sensors.GetOutputPort("leg_lengths"), controller.leg_lengths_input)
     builder.Connect(sensors.GetOutputPort("leg_velocities"), controller.leg_velocities_input)
-    builder.Connect(trajectory.desired_leg_lengths_output, controller.desired_leg_lengths_input)
-    builder.Connect(trajectory.desired_leg_velocities_output,
-                    controller.desired_leg_velocities_input)
-    builder.Connect(trajectory.desired_leg_accelerations_output,
-                    controller.desired_leg_accelerations_input)
+    for name in ("desired_leg_lengths", "desired_leg_velocities", "desired_leg_accelerations"):
+        builder.Connect(trajectory.GetOutputPort(name), controller.GetInputPort(name))
     estimator = dynamics = None
     if with_estimator:
         estimator = builder.AddNamedSystem(
@@ -137,22 +144,18 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
         builder.Connect(sensors.GetOutputPort("leg_velocities"), dynamics.leg_velocities_input)
         builder.Connect(dynamics.leg_space_dynamics_output, controller.leg_space_dynamics_input)
     builder.Connect(controller.leg_forces_output, plant.get_actuation_input_port())
-    disturbance = builder.AddNamedSystem("disturbance",
-                                         PlatformDisturbance(gsp, scenario.disturbance))
+    disturbance = builder.AddNamedSystem(
+        "disturbance", PlatformDisturbance(gsp, scenario.disturbance, time_step=h))
     builder.Connect(disturbance.spatial_forces_output,
                     plant.get_applied_spatial_force_input_port())
     watchdog = builder.AddNamedSystem("loop_closure_watchdog",
-                                      LoopClosureWatchdog(gsp, period=h, limit=LOOP_GAP_LIMIT_M))
+                                      LoopClosureWatchdog(gsp, limit=LOOP_GAP_LIMIT_M))
     builder.Connect(plant.get_state_output_port(), watchdog.plant_state_input)
+    # What the run computes is logged; what is known beforehand (the desired samples, the
+    # disturbance) or follows from the state (the leg encoders) is added by ``simulate``.
     logged = {
-        "leg_lengths": sensors.GetOutputPort("leg_lengths"),
-        "leg_velocities": sensors.GetOutputPort("leg_velocities"),
-        "desired_leg_lengths": trajectory.desired_leg_lengths_output,
-        "desired_leg_velocities": trajectory.desired_leg_velocities_output,
-        "desired_pose": trajectory.desired_pose_output,
-        "leg_forces": controller.leg_forces_output,
         "plant_state": plant.get_state_output_port(),
-        "disturbance": disturbance.disturbance_output,
+        "leg_forces": controller.leg_forces_output,
         "loop_closure_gaps": watchdog.loop_closure_gaps_output,
     }
     if estimator is not None:
@@ -164,8 +167,8 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
     diagram.set_name(f"gsp_{scenario.name}_{name}")
     return ClosedLoop(diagram=diagram, gsp=gsp, geometry=geometry, controller=controller,
                       controller_name=name, estimator=estimator, dynamics_model=dynamics,
-                      trajectory=trajectory, disturbance=disturbance, watchdog=watchdog,
-                      loggers=loggers, scenario=scenario)
+                      trajectory=trajectory, desired=desired, disturbance=disturbance,
+                      watchdog=watchdog, loggers=loggers, scenario=scenario)
 
 
 @dataclasses.dataclass
@@ -189,9 +192,25 @@ def simulate(loop: ClosedLoop, context: Context | None = None) -> Run:
     start = time.perf_counter()
     simulator.AdvanceTo(loop.scenario.duration)
     wall = time.perf_counter() - start
+    return Run(loop=loop, signals=collect_signals(loop, context), wall_time_s=wall)
+
+
+def collect_signals(loop: ClosedLoop, context: Context) -> dict[str, np.ndarray]:
+    """The run's signals by name, one row per step: the logged ones, the leg encoders'
+    r = r_home + q_prismatic and ṙ from the logged state, the desired samples and the
+    disturbance at those steps."""
     signals = {}
     for key, logger in loop.loggers.items():
         log = logger.FindLog(context)
         signals["time"] = log.sample_times().copy()
         signals[key] = log.data().T.copy()
-    return Run(loop=loop, signals=signals, wall_time_s=wall)
+    state, gsp = signals["plant_state"], loop.gsp
+    nq = gsp.plant.num_positions()
+    signals["leg_lengths"] = state[:, gsp.prismatic_position_indices()] + gsp.home_leg_lengths
+    signals["leg_velocities"] = state[:, nq + gsp.prismatic_velocity_indices()]
+    n = len(signals["time"])
+    for key in ("desired_leg_lengths", "desired_leg_velocities", "desired_leg_accelerations",
+                "desired_pose"):
+        signals[key] = getattr(loop.desired, key)[:n].copy()
+    signals["disturbance"] = loop.disturbance.wrench_at(context, signals["time"])
+    return signals

@@ -8,8 +8,8 @@ from gsp_drake.model.plant import GspPlant
 
 class LoopClosureWatchdog(LeafSystem):
     """``loop_closure_gaps`` (6, m) from the plant state (compiled kernel,
-    ``GspPlant.loop_closure_gaps_from_positions``), checked every ``period`` s: a gap above
-    ``limit`` (m) raises RuntimeError naming the time and the gap.
+    ``GspPlant.loop_closure_gaps_from_positions``); the loop's logger reads it every step, and a
+    gap above ``limit`` (m) raises RuntimeError naming the time and the gap.
 
     .. pydrake_system::
 
@@ -20,7 +20,7 @@ class LoopClosureWatchdog(LeafSystem):
         - loop_closure_gaps
     """
 
-    def __init__(self, gsp: GspPlant, period: float, limit: float = 1e-3):
+    def __init__(self, gsp: GspPlant, limit: float = 1e-3):
         super().__init__()
         self.limit = float(limit)
         self._gsp = gsp
@@ -30,14 +30,11 @@ class LoopClosureWatchdog(LeafSystem):
         self.loop_closure_gaps_output = self.DeclareVectorOutputPort(
             "loop_closure_gaps", 6, self._calc_gaps,
             prerequisites_of_calc={self.plant_state_input.ticket()})
-        self.DeclarePeriodicPublishEvent(period, 0.0, self._check)
 
     def _calc_gaps(self, context, output):
         x = self.plant_state_input.Eval(context)
-        output.SetFromVector(self._gsp.loop_closure_gaps_from_positions(x[:self._nq]))
-
-    def _check(self, context):
-        gap = self.loop_closure_gaps_output.Eval(context).max()
-        if not gap <= self.limit:
-            raise RuntimeError(f"the loop-closure gap reached {gap:.3g} m at t = "
+        gaps = self._gsp.loop_closure_gaps_from_positions(x[:self._nq])
+        if not gaps.max() <= self.limit:
+            raise RuntimeError(f"the loop-closure gap reached {gaps.max():.3g} m at t = "
                                f"{context.get_time():.4f} s: the simulation diverged")
+        output.SetFromVector(gaps)
