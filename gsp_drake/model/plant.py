@@ -24,6 +24,9 @@ from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import leg_vectors
 from gsp_drake.model.sdf import default_sdf_path, leg_frame_rotations, make_sdf
 
+__all__ = ["TIME_STEP", "GspPlant", "add_gsp", "loop_closure_gaps_from_positions",
+           "make_plant"]
+
 TIME_STEP = 1e-3
 
 
@@ -166,10 +169,14 @@ class GspPlant:
 
     def loop_closure_gaps_from_positions(self, q):
         """``loop_closure_gaps`` from the plant's positions q alone, compiled (for the loop)."""
-        return loop_closure_gaps_from_positions(
-            q, self.R_BL, self.geometry.base_points, self.geometry.platform_points,
-            self.home_leg_lengths, self.universal_position_indices,
-            self.prismatic_position_indices(), self.platform_position_indices)
+        return loop_closure_gaps_from_positions(q, *self.gap_kernel_arguments())
+
+    def gap_kernel_arguments(self):
+        """The fixed arguments of the compiled loop-gap kernel after q (computed once by a
+        caller in the loop)."""
+        return (self.R_BL, self.geometry.base_points, self.geometry.platform_points,
+                self.home_leg_lengths, self.universal_position_indices,
+                self.prismatic_position_indices(), self.platform_position_indices)
 
     def constraint_jacobian(self, context):
         """J_c (18, nv): the rate of the six loop-closure gaps p_WBi(leg) - p_WBi(platform)."""

@@ -3,7 +3,7 @@ run at the step it diverges."""
 
 from pydrake.systems.framework import LeafSystem
 
-from gsp_drake.model.plant import GspPlant
+from gsp_drake.model.plant import GspPlant, loop_closure_gaps_from_positions
 
 
 class LoopClosureWatchdog(LeafSystem):
@@ -23,8 +23,8 @@ class LoopClosureWatchdog(LeafSystem):
     def __init__(self, gsp: GspPlant, limit: float = 1e-3):
         super().__init__()
         self.limit = float(limit)
-        self._gsp = gsp
         self._nq = gsp.plant.num_positions()
+        self._kernel_arguments = gsp.gap_kernel_arguments()
         self.plant_state_input = self.DeclareVectorInputPort(
             "plant_state", gsp.plant.num_multibody_states())
         self.loop_closure_gaps_output = self.DeclareVectorOutputPort(
@@ -33,7 +33,7 @@ class LoopClosureWatchdog(LeafSystem):
 
     def _calc_gaps(self, context, output):
         x = self.plant_state_input.Eval(context)
-        gaps = self._gsp.loop_closure_gaps_from_positions(x[:self._nq])
+        gaps = loop_closure_gaps_from_positions(x[:self._nq], *self._kernel_arguments)
         if not gaps.max() <= self.limit:
             raise RuntimeError(f"the loop-closure gap reached {gaps.max():.3g} m at t = "
                                f"{context.get_time():.4f} s: the simulation diverged")
