@@ -1,34 +1,114 @@
-"""Closed-loop speed: the proposed controller with the FK estimator and the dynamics model in
-the loop against PD without FK, on Case 2 (2 s at 1 ms), medians of several runs in one process
-(one Diagram per controller, rebuilt contexts per run).
+"""Closed-loop speed against the bare plant, measured in the same process and run (medians):
 
-    python scripts/closed_loop_benchmark.py [--repeats 5]
+- the issue's floor: the bare plant holding its static-equilibrium forces (at rest, SAP
+  converges in one iteration);
+- the true floor of each loop: the bare plant replaying that loop's own logged leg forces
+  (the same motion to the last bit, so the same SAP work, and no controller at all);
+- PD, the proposed controller with the FK estimator and the model, and a user's Python
+  computed-force controller (``LegController`` subclass using the model);
+
+then a per-step cost table of every system of each loop: an instrumented run times each Python
+system's callbacks (µs per step, calls per step); the C++ systems (plant, sensors, trajectory
+source, loggers) and Drake's own dispatch are the rest.
+
+    python scripts/closed_loop_benchmark.py [--repeats 5] [--scenario complex_trajectory]
 """
 
 import argparse
+import functools
 import time
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
-from gsp_drake.model import make_plant
+from gsp_drake.control import LegController
+from gsp_drake.control.base import LegController as _Base
+from gsp_drake.model import add_gsp
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
+from gsp_drake.simulation.disturbance import PlatformDisturbance
+from gsp_drake.simulation.dynamics_model import LegSpaceDynamicsSystem
+from gsp_drake.simulation.estimator import FkEstimator
+from gsp_drake.simulation.watchdog import LoopClosureWatchdog
 
 
-def plant_alone(duration):
-    """AdvanceTo of the bare plant holding its static-equilibrium forces: the floor."""
-    builder, gsp = make_plant()
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant_context = gsp.plant.GetMyMutableContextFromRoot(context)
-    gsp.assemble(plant_context, gsp.geometry.home_position, gsp.geometry.home_quaternion)
-    gsp.plant.get_actuation_input_port().FixValue(plant_context,
-                                                  gsp.static_equilibrium_forces(plant_context))
-    simulator = Simulator(diagram, context)
+class ComputedForce(LegController):
+    """A user's controller in plain numpy: f = A0 (r̈_g - kp e1 - kd e2) + B0 ṙ + C0."""
+
+    def forces(self, context, e1, e2):
+        model = self.dynamics(context)
+        r_ddot_g = self.desired_leg_accelerations_input.Eval(context)
+        return model.A @ (r_ddot_g - 400.0 * e1 - 40.0 * e2) + model.B_rdot + model.C
+
+
+def _advance(diagram, duration):
+    simulator = Simulator(diagram)
     simulator.Initialize()
     start = time.perf_counter()
-    simulator.AdvanceTo(duration)
+    simulator.AdvanceTo(duration, interruptible=False)
     return time.perf_counter() - start
+
+
+def bare_plant(loop, forces=None):
+    """The loop's simulated plant and disturbance alone: constant static-equilibrium forces,
+    or ``forces`` (N, 6) replayed step by step (zero-order hold)."""
+    builder = DiagramBuilder()
+    gsp = add_gsp(builder, loop.gsp.geometry, time_step=loop.scenario.time_step)
+    gsp.set_default_pose(loop.geometry.home_position, loop.geometry.home_quaternion)
+    if forces is None:
+        f = gsp.static_equilibrium_forces(gsp.plant.CreateDefaultContext())
+        source = builder.AddSystem(ConstantVectorSource(f))
+    else:
+        source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            loop.desired.time[:len(forces)], forces.T)))
+        disturbance = builder.AddSystem(PlatformDisturbance(gsp, loop.scenario.disturbance,
+                                                            loop.scenario.time_step))
+        builder.Connect(disturbance.spatial_forces_output,
+                        gsp.plant.get_applied_spatial_force_input_port())
+    builder.Connect(source.get_output_port(), gsp.plant.get_actuation_input_port())
+    return builder.Build()
+
+
+# The Python callbacks of the loop's systems, by system (instrumented run only).
+CALLBACKS = {
+    "controller (LegController)": (_Base, ["_calc_forces"]),
+    "FK estimator": (FkEstimator, ["_update", "_cold_start"]),
+    "leg-space model": (LegSpaceDynamicsSystem, ["_calc"]),
+    "loop-closure watchdog": (LoopClosureWatchdog, ["_calc_gaps"]),
+    "disturbance": (PlatformDisturbance, ["_calc_forces", "_calc_vector", "_switch"]),
+}
+
+
+def instrumented(make_loop):
+    """Builds a loop with each Python callback wrapped in a timer; returns (loop, timers)."""
+    timers = {row: [0, 0.0] for row in CALLBACKS}
+    nested = [0.0]  # time of callbacks run inside the current one (the model inside the
+    originals = []  # controller's Eval): each row's time is its own, exclusive
+    for row, (cls, names) in CALLBACKS.items():
+        for name in names:
+            original = getattr(cls, name)
+            originals.append((cls, name, original))
+
+            def timed(self, *args, _original=original, _row=row):
+                outer, nested[0] = nested[0], 0.0
+                start = time.perf_counter()
+                try:
+                    return _original(self, *args)
+                finally:
+                    spent = time.perf_counter() - start
+                    timers[_row][0] += 1
+                    timers[_row][1] += spent - nested[0]
+                    nested[0] = outer + spent
+
+            setattr(cls, name, functools.wraps(original)(timed))
+    try:
+        loop = make_loop()
+    finally:
+        for cls, name, original in originals:
+            setattr(cls, name, original)
+    return loop, timers
 
 
 def main():
@@ -38,21 +118,52 @@ def main():
     parser.add_argument("--scenario", default="complex_trajectory")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
-    walls = {"plant_alone": [plant_alone(scenario.duration) for _ in range(args.repeats)]}
-    for name in ("pd", "finite_time_smc"):
-        loop = build_closed_loop(scenario, name)
-        simulate(loop)  # warm-up: compiled kernels, caches
-        walls[name] = [simulate(loop).wall_time_s for _ in range(args.repeats)]
-    for name, values in walls.items():
-        median = float(np.median(values))
-        print(f"{name:<16} AdvanceTo median {median:.3f} s for {scenario.duration} s simulated: "
-              f"{scenario.duration / median:.2f}x real time (runs: "
-              f"{', '.join(f'{v:.3f}' for v in values)})")
-    ratio = np.median(walls["finite_time_smc"]) / np.median(walls["pd"])
-    print(f"finite_time_smc (FK + model) / pd (no FK): {ratio:.2f}x the wall time")
-    floor = scenario.duration / np.median(walls["plant_alone"])
-    print(f"the plant alone runs {floor:.2f}x real time here: no closed loop on this machine "
-          "can be faster")
+    steps = int(round(scenario.duration / scenario.time_step))
+    loops = {"pd": lambda: build_closed_loop(scenario, "pd"),
+             "finite_time_smc": lambda: build_closed_loop(scenario, "finite_time_smc"),
+             "user computed-force": lambda: build_closed_loop(scenario, ComputedForce())}
+    built = {name: make() for name, make in loops.items()}
+    forces = {name: simulate(loop).signals["leg_forces"] for name, loop in built.items()}
+    static = bare_plant(built["pd"])
+    replays = {name: bare_plant(loop, forces[name]) for name, loop in built.items()}
+    walls = {"static": [], **{f"replay {n}": [] for n in built}, **{n: [] for n in built}}
+    for _ in range(args.repeats):  # interleaved, so that the machine's load hits all alike
+        walls["static"].append(_advance(static, scenario.duration))
+        for name, loop in built.items():
+            walls[f"replay {name}"].append(_advance(replays[name], scenario.duration))
+            walls[name].append(_advance(loop.diagram, scenario.duration))
+    median = {key: float(np.median(values)) for key, values in walls.items()}
+    floor = median["static"]
+    print(f"{args.scenario}: {scenario.duration} s at {scenario.time_step * 1e3:g} ms, medians "
+          f"of {args.repeats} interleaved runs (AdvanceTo, interruptible=False)")
+    print(f"{'run':<36}{'wall s':>8}{'/ bare':>8}{'/ replay':>10}{'x real time':>13}")
+    print(f"{'bare plant, static forces':<36}{floor:8.3f}{1.0:8.2f}{'':>10}"
+          f"{scenario.duration / floor:13.2f}")
+    for name in built:
+        replay = median[f"replay {name}"]
+        print(f"{'bare plant replaying ' + name:<36}{replay:8.3f}{replay / floor:8.2f}"
+              f"{1.0:10.2f}{scenario.duration / replay:13.2f}")
+        wall = median[name]
+        print(f"{name + ' loop':<36}{wall:8.3f}{wall / floor:8.2f}{wall / replay:10.2f}"
+              f"{scenario.duration / wall:13.2f}")
+    for name, make in loops.items():
+        loop, timers = instrumented(make)
+        simulate(loop)  # warm-up
+        for timer in timers.values():
+            timer[0], timer[1] = 0, 0.0
+        wall = simulate(loop).wall_time_s
+        replay = median[f"replay {name}"]
+        print(f"\nper-step cost, {name} loop ({wall / steps * 1e6:.0f} µs per step in this "
+              "instrumented run)")
+        print(f"{'system':<44}{'µs/step':>9}{'calls/step':>12}")
+        print(f"{'plant, moving (its replay)':<44}{replay / steps * 1e6:9.1f}{1:12.2f}")
+        python_total = 0.0
+        for row, (calls, seconds) in timers.items():
+            if calls:
+                python_total += seconds
+                print(f"{row:<44}{seconds / steps * 1e6:9.1f}{calls / steps:12.2f}")
+        rest = wall - replay - python_total
+        print(f"{'C++ systems, loggers, Drake dispatch (rest)':<44}{rest / steps * 1e6:9.1f}")
 
 
 if __name__ == "__main__":

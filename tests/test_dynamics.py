@@ -81,3 +81,37 @@ def test_model_predicts_the_plants_leg_motion(model, geometry):
     np.testing.assert_allclose(gsp.leg_lengths(pc), x[:6], atol=1e-5)
     # The velocity-dependent term matters: without it the prediction misses.
     assert np.abs(model.evaluate(p, q, R_DOT).B_rdot).max() > 0.05
+
+
+def test_compiled_model_equals_the_control_plant_at_1000_states(geometry):
+    """The loop's closed-form leg-space model against Drake's control plant (the reference):
+    A0, B0 ṙ and C0 at 1000 random workspace poses and leg velocities."""
+    from gsp_drake.kinematics import Workspace, sample_poses
+    from gsp_drake.model.dynamics import CompiledLegSpaceModel, LegSpaceDynamics
+
+    reference, compiled = LegSpaceDynamics(geometry), CompiledLegSpaceModel(geometry)
+    rng = np.random.default_rng(7)
+    p, q = sample_poses(geometry, Workspace(), 1000, rng)
+    worst = np.zeros(3)
+    for k in range(1000):
+        r_dot = rng.normal(size=6) * 0.3
+        a, b = reference.evaluate(p[k], q[k], r_dot), compiled.evaluate(p[k], q[k], r_dot)
+        for j, (x, y) in enumerate(((a.A, b.A), (a.B_rdot, b.B_rdot), (a.C, b.C))):
+            worst[j] = max(worst[j], np.abs(x - y).max() / np.abs(x).max())
+    assert np.all(worst < 1e-10), worst
+
+
+def test_compiled_model_needs_slender_legs(geometry):
+    import dataclasses
+
+    from gsp_drake.model.dynamics import (
+        CompiledLegSpaceModel,
+        LegSpaceDynamics,
+        make_leg_space_model,
+    )
+
+    thick = dataclasses.replace(geometry, leg_section_inertia=[0.006, 0.006, 0.001])
+    with pytest.raises(ValueError, match="slender leg sections"):
+        CompiledLegSpaceModel(thick)
+    assert isinstance(make_leg_space_model(thick), LegSpaceDynamics)
+    assert isinstance(make_leg_space_model(geometry), CompiledLegSpaceModel)

@@ -15,9 +15,12 @@ from gsp_drake.study.paper import CASES
 REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_metrics.json").read_text())
 SMOOTH = {"pd", "adaptive_pid"}
 # Per-leg metrics compared leg by leg: to 1e-9 relative for the smooth controllers, 1 % for the
-# sliding-mode ones (chattering amplifies round-off; the saturation variant, a linear gain of
-# 5e7 near the surface, most: on the old code a 1e-15 relative change of the mass scale moved
-# its per-leg average error by up to 12 %).
+# sliding-mode ones (chattering amplifies round-off). The saturation variant (δ = 1e-6: a linear
+# gain of 5e7 near the surface) amplifies it without bound: on the old code itself a 1e-15
+# relative change of the mass scale moved its per-leg average error by up to 12 % and its
+# six-leg mean by 5.6 %; the compiled leg-space model (equal to the control plant's to 3e-15)
+# moves them by up to 21 % and 8.8 %. It is compared on six-leg means to 15 % and per leg to
+# 30 %: a test of the same behaviour, not of the same round-off.
 PER_LEG = ("average_tracking_error_m", "control_effort_N2s", "force_total_variation_N",
            "peak_tracking_error_final_1s_m")
 
@@ -34,7 +37,11 @@ def test_metrics_match_the_reference(case, name):
     reference = REFERENCE["metrics"][case][name]
     for key in PER_LEG:
         ours, theirs = np.array(metrics[key]), np.array(reference[key])
-        np.testing.assert_allclose(ours, theirs, rtol=_tolerance(name), err_msg=key)
+        if name == "finite_time_smc_sat":
+            np.testing.assert_allclose(ours.mean(), theirs.mean(), rtol=0.15, err_msg=key)
+            np.testing.assert_allclose(ours, theirs, rtol=0.30, err_msg=key)
+        else:
+            np.testing.assert_allclose(ours, theirs, rtol=_tolerance(name), err_msg=key)
     if name in SMOOTH:
         assert metrics["convergence_time_steps"] == reference["convergence_time_steps"]
     np.testing.assert_allclose(metrics["max_loop_closure_violation_m"],

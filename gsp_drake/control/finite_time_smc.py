@@ -1,8 +1,10 @@
 """The paper's proposed finite-time sliding-mode controller (Sec. 3.2, Eqs. (26) and (30))."""
 
 import dataclasses
+import math
 
 import numpy as np
+from numba import njit
 
 from gsp_drake.control.base import (
     ControllerParameters,
@@ -12,7 +14,6 @@ from gsp_drake.control.base import (
     fixed,
     per_leg,
 )
-from gsp_drake.model.dynamics import solve_small
 
 SWITCHING = ("sign", "saturation")
 
@@ -53,6 +54,33 @@ class FiniteTimeSmcParameters(ControllerParameters):
             raise ValueError(f"switching must be one of {SWITCHING}, got {self.switching!r}")
 
 
+@njit(cache=True)
+def finite_time_forces(e1, e2, A0, bias, r_ddot_g, parameters, saturation):
+    """The control law below, compiled: ``bias`` = B0 ṙ + C0, ``parameters`` the numeric
+    parameter vector (d0, k, m, n, h_1..h_6, δ)."""
+    d0, k, m, n = parameters[0], parameters[1], parameters[2], parameters[3]
+    delta = parameters[10]
+    ratio = m / n
+    G = -np.linalg.solve(A0, bias) - r_ddot_g
+    v = np.empty(6)
+    for i in range(6):
+        h = parameters[4 + i]
+        a, b = e1[i], e2[i]
+        atan = math.atan(a)
+        one_plus = 1.0 + a * a
+        sign_b = 1.0 if b > 0 else (-1.0 if b < 0 else 0.0)
+        s = one_plus ** ratio * atan + h * sign_b * abs(b) ** ratio
+        M_drift = (1.0 / (ratio * h)) * one_plus ** (ratio - 1.0) * \
+            (1.0 + 2.0 * ratio * a * atan) * sign_b * abs(b) ** (2.0 - ratio)
+        lam_s = h * abs(b) ** (ratio - 1.0) * s
+        if saturation:
+            switch = min(1.0, max(-1.0, lam_s / delta))
+        else:
+            switch = 1.0 if lam_s > 0 else (-1.0 if lam_s < 0 else 0.0)
+        v[i] = M_drift + G[i] + d0 * switch + k * s
+    return -(A0 @ v)
+
+
 class FiniteTimeSmcController(LegController):
     """The paper's finite-time sliding-mode controller, per leg (powers are ``signed_power``):
 
@@ -69,18 +97,7 @@ class FiniteTimeSmcController(LegController):
         self._saturation = self.parameters.switching == "saturation"
 
     def forces(self, context, e1, e2):
-        d0, k, m, n, *rest = self.parameter_vector(context)
-        h, delta = np.asarray(rest[:6]), rest[6]
-        ratio = m / n
         model = self.dynamics(context)
-        A0 = model.A
-        r_ddot_g = self.desired_leg_accelerations_input.Eval(context)
-        atan = np.arctan(e1)
-        one_plus = 1.0 + e1 * e1
-        s = one_plus ** ratio * atan + h * signed_power(e2, ratio)
-        M_drift = (1.0 / (ratio * h)) * one_plus ** (ratio - 1.0) * \
-            (1.0 + 2.0 * ratio * e1 * atan) * signed_power(e2, 2.0 - ratio)
-        G = -solve_small(A0, model.B_rdot + model.C) - r_ddot_g
-        lam_s = h * np.abs(e2) ** (ratio - 1.0) * s
-        switch = np.clip(lam_s / delta, -1.0, 1.0) if self._saturation else np.sign(lam_s)
-        return -A0 @ (M_drift + G) - A0 @ (d0 * switch + k * s)
+        return finite_time_forces(e1, e2, model.A, model.B_rdot + model.C,
+                                  self.desired_leg_accelerations_input.Eval(context),
+                                  self.parameter_vector(context), self._saturation)

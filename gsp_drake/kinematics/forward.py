@@ -98,6 +98,13 @@ class LevenbergMarquardt:
         # leg-length error is then a small fraction of the tolerance for legs up to a few metres.
         self.f_tolerance = 1e-2 * self.tolerance
 
+    def solve_into(self, r, rho0, pose_out, status_out, rho_out):
+        """One solve written into the caller's arrays (``lm_kernels.solve_into``): the
+        allocation-free path of a control loop. Returns whether it converged."""
+        return lm_kernels.solve_into(self.Q, r, rho0, self.f_tolerance, self.max_iterations,
+                                     self.initial_damping, self.tolerance, pose_out,
+                                     status_out, rho_out)
+
     def solve(self, r, rho0):
         """r (6,) or (N, 6), guesses rho0 of the same batch shape -> (rho, pose, residual,
         iterations)."""

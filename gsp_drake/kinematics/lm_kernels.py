@@ -173,3 +173,24 @@ def solve_many(Q, R, RHO0, f_tolerance, max_iterations, initial_damping):
                                rho[m])
         residual[m] = _finish(Q, R[m], rho[m], pose[m])
     return rho, pose, residual, iterations
+
+
+@njit(cache=True)
+def solve_into(Q, r, rho0, f_tolerance, max_iterations, initial_damping, tolerance,
+               pose_out, status_out, rho_out):
+    """``solve_one`` writing into caller arrays (a control loop's state): pose_out (7,) = p and
+    zeta, rho_out (8,), status_out[0:3] = (converged, iterations, residual). Returns whether
+    it converged (residual <= tolerance); the outputs are left alone when it did not."""
+    rho = np.empty(8)
+    iterations = _solve(Q, r, rho0, f_tolerance, max_iterations, initial_damping, rho)
+    pose = np.empty(7)
+    residual = _finish(Q, r, rho, pose)
+    status_out[1] = iterations
+    status_out[2] = residual
+    if not residual <= tolerance:
+        status_out[0] = 0.0
+        return False
+    status_out[0] = 1.0
+    pose_out[:] = pose
+    rho_out[:] = rho
+    return True

@@ -100,6 +100,14 @@ class LegSpaceTerms:
     A: np.ndarray  # (6, 6) inertia
     B_rdot: np.ndarray  # (6,) Coriolis/centrifugal term B(r, ṙ) ṙ
     C: np.ndarray  # (6,) gravity term (the static-equilibrium forces)
+    buffer: np.ndarray | None = None  # (8, 6) rows A, B ṙ, C when the three share one array
+
+    def __deepcopy__(self, memo):
+        # Drake clones a port's value per cache entry: keep the three as views of one buffer.
+        if self.buffer is None:
+            return LegSpaceTerms(A=self.A.copy(), B_rdot=self.B_rdot.copy(), C=self.C.copy())
+        buffer = self.buffer.copy()
+        return LegSpaceTerms(A=buffer[:6], B_rdot=buffer[6], C=buffer[7], buffer=buffer)
 
 
 class LegSpaceDynamics:
@@ -179,3 +187,179 @@ class LegSpaceDynamics:
         ST = S.T
         return LegSpaceTerms(A=ST @ mass_matrix @ S, B_rdot=ST @ (mass_matrix @ w + Cv),
                              C=-ST @ tau_g)
+
+
+@njit(cache=True)
+def _add_gram(A, M, weight):
+    """A += weight Mᵀ M for M (3, 6)."""
+    for j in range(6):
+        for k in range(j, 6):
+            acc = M[0, j] * M[0, k] + M[1, j] * M[1, k] + M[2, j] * M[2, k]
+            A[j, k] += weight * acc
+            if k != j:
+                A[k, j] += weight * acc
+
+
+@njit(cache=True)
+def _add_transpose_times(out, M, vector, weight):
+    """out += weight Mᵀ vector for M (3, 6)."""
+    for j in range(6):
+        out[j] += weight * (M[0, j] * vector[0] + M[1, j] * vector[1] + M[2, j] * vector[2])
+
+
+@njit(cache=True)
+def leg_space_kernel(p, quat, r_dot, base, platform, platform_inertia, platform_mass,
+                     section_mass, section_com_offset, section_inertia, gravity, out):
+    """A (6, 6), B ṙ (6,) and C (6,) of slender legs in closed form, written to out (8, 6):
+    rows 0..5 A, 6 B ṙ, 7 C.
+
+    Platform: twist [v; ω] = J⁻¹ ṙ (J the leg Jacobian, rows [u_iᵀ, (ρ_i × u_i)ᵀ], ρ_i = R b_i).
+    Leg i: u̇_i = (I - u uᵀ)(v + ω × ρ_i) / r_i = U_i ṙ; the lower section's centre of mass
+    moves at c u̇_i, the upper's at ṙ_i u_i + (r_i - c) u̇_i, both turn at ω⊥ = u_i × u̇_i (a
+    slender section has no inertia about its axis, so its spin does not count). The biases are
+    the bodies' accelerations at r̈ = 0: J [a; α] = -q with q_i = u̇_i·v_Bi + u_i·(ω × (ω × ρ_i)),
+    ü_i = (a_Bi - 2 ṙ_i u̇_i) / r_i. Then A = Σ J_bᵀ M_b J_b, B ṙ = Σ J_bᵀ (M_b a_b + ω × I ω)
+    and C = -Σ J_bᵀ m_b g over the platform and the twelve sections.
+    """
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    rho = np.empty((6, 3))
+    u = np.empty((6, 3))
+    r = np.empty(6)
+    J = np.empty((6, 6))
+    for i in range(6):
+        for k in range(3):
+            rho[i, k] = R[k, 0] * platform[i, 0] + R[k, 1] * platform[i, 1] + \
+                R[k, 2] * platform[i, 2]
+        l0 = p[0] + rho[i, 0] - base[i, 0]
+        l1 = p[1] + rho[i, 1] - base[i, 1]
+        l2 = p[2] + rho[i, 2] - base[i, 2]
+        r[i] = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+        u[i, 0], u[i, 1], u[i, 2] = l0 / r[i], l1 / r[i], l2 / r[i]
+        J[i, :3] = u[i]
+        J[i, 3:] = _cross(rho[i], u[i])
+    Jinv = np.linalg.inv(J)
+    twist = np.zeros(6)
+    for j in range(6):
+        for k in range(6):
+            twist[j] += Jinv[j, k] * r_dot[k]
+    v, om = twist[:3], twist[3:]
+    # I_W = R diag(I_p) Rᵀ
+    I_W = np.empty((3, 3))
+    for j in range(3):
+        for k in range(3):
+            I_W[j, k] = R[j, 0] * platform_inertia[0] * R[k, 0] + \
+                R[j, 1] * platform_inertia[1] * R[k, 1] + R[j, 2] * platform_inertia[2] * R[k, 2]
+    Jv = np.ascontiguousarray(Jinv[:3])
+    Jw = np.ascontiguousarray(Jinv[3:])
+    A = np.zeros((6, 6))
+    _add_gram(A, Jv, platform_mass)
+    IJw = I_W @ Jw
+    for j in range(6):
+        for k in range(6):
+            A[j, k] += Jw[0, j] * IJw[0, k] + Jw[1, j] * IJw[1, k] + Jw[2, j] * IJw[2, k]
+    U = np.empty((6, 3, 6))
+    u_dot = np.empty((6, 3))
+    q = np.empty(6)
+    for i in range(6):
+        ui, ri = u[i], rho[i]
+        # E Jinv = Jv - [ρ]x Jw, then (I - u uᵀ) / r
+        EJ = np.empty((3, 6))
+        for k in range(6):
+            EJ[0, k] = Jv[0, k] - (ri[1] * Jw[2, k] - ri[2] * Jw[1, k])
+            EJ[1, k] = Jv[1, k] - (ri[2] * Jw[0, k] - ri[0] * Jw[2, k])
+            EJ[2, k] = Jv[2, k] - (ri[0] * Jw[1, k] - ri[1] * Jw[0, k])
+            dot = ui[0] * EJ[0, k] + ui[1] * EJ[1, k] + ui[2] * EJ[2, k]
+            for d in range(3):
+                U[i, d, k] = (EJ[d, k] - ui[d] * dot) / r[i]
+        for d in range(3):
+            acc = 0.0
+            for k in range(6):
+                acc += U[i, d, k] * r_dot[k]
+            u_dot[i, d] = acc
+        v_B = v + _cross(om, ri)
+        q[i] = u_dot[i] @ v_B + ui @ _cross(om, _cross(om, ri))
+    acc6 = np.zeros(6)
+    for j in range(6):
+        for k in range(6):
+            acc6[j] -= Jinv[j, k] * q[k]
+    a, alpha = acc6[:3], acc6[3:]
+    B = np.zeros(6)
+    C = np.zeros(6)
+    _add_transpose_times(B, Jv, a, platform_mass)
+    _add_transpose_times(B, Jw, I_W @ alpha + _cross(om, I_W @ om), 1.0)
+    _add_transpose_times(C, Jv, gravity, -platform_mass)
+    m, c, I_s = section_mass, section_com_offset, section_inertia
+    W = np.empty((3, 6))
+    Om = np.empty((3, 6))
+    for i in range(6):
+        ui = u[i]
+        for d in range(3):
+            for k in range(6):
+                W[d, k] = (r[i] - c) * U[i, d, k]
+            W[d, i] += ui[d]
+        for k in range(6):
+            Om[0, k] = ui[1] * U[i, 2, k] - ui[2] * U[i, 1, k]
+            Om[1, k] = ui[2] * U[i, 0, k] - ui[0] * U[i, 2, k]
+            Om[2, k] = ui[0] * U[i, 1, k] - ui[1] * U[i, 0, k]
+        Ui = U[i]
+        _add_gram(A, Ui, m * c * c)
+        _add_gram(A, W, m)
+        _add_gram(A, Om, 2.0 * I_s)
+        a_B = a + _cross(alpha, rho[i]) + _cross(om, _cross(om, rho[i]))
+        u_ddot = (a_B - 2.0 * r_dot[i] * u_dot[i]) / r[i]
+        _add_transpose_times(B, Ui, u_ddot, m * c * c)
+        _add_transpose_times(B, W, 2.0 * r_dot[i] * u_dot[i] + (r[i] - c) * u_ddot, m)
+        _add_transpose_times(B, Om, _cross(ui, u_ddot), 2.0 * I_s)
+        _add_transpose_times(C, Ui, gravity, -m * c)
+        _add_transpose_times(C, W, gravity, -m)
+    out[:6] = A
+    out[6] = B
+    out[7] = C
+
+
+class CompiledLegSpaceModel:
+    """The same A, B ṙ, C as ``LegSpaceDynamics`` in closed form, compiled
+    (``leg_space_kernel``): a few µs a call instead of the control plant's queries. It needs
+    slender leg sections (inertia diag(I, I, 0) about the centre of mass in the leg frame, as
+    Table 1's); ``make_leg_space_model`` picks the plant-based model otherwise. Gravity is the
+    control plant's."""
+
+    def __init__(self, geometry):
+        Ixx, Iyy, Izz = geometry.leg_section_inertia
+        if not (Ixx == Iyy and Izz == 0.0):
+            raise ValueError("the compiled leg-space model needs slender leg sections "
+                             "(leg_section_inertia = [I, I, 0]), got "
+                             f"{geometry.leg_section_inertia}")
+        self.geometry = geometry
+        builder = DiagramBuilder()
+        gravity = add_gsp(builder, geometry).plant.gravity_field().gravity_vector()
+        g = geometry
+        self._arguments = (np.ascontiguousarray(g.base_points),
+                           np.ascontiguousarray(g.platform_points),
+                           np.array(g.platform_inertia), float(g.platform_mass),
+                           float(g.leg_section_mass), float(g.leg_section_com_offset),
+                           float(Ixx), np.array(gravity))
+
+    def evaluate_into(self, position, quaternion, r_dot, out):
+        """Writes A, B ṙ, C as the rows of ``out`` (8, 6) (the loop's path: no Python objects
+        but the output)."""
+        leg_space_kernel(position, quaternion, r_dot, *self._arguments, out)
+
+    def evaluate(self, position, quaternion, r_dot):
+        out = np.empty((8, 6))
+        self.evaluate_into(np.asarray(position, float), np.asarray(quaternion, float),
+                           np.asarray(r_dot, float), out)
+        return LegSpaceTerms(A=out[:6], B_rdot=out[6], C=out[7])
+
+
+def make_leg_space_model(geometry):
+    """The fastest exact leg-space model for ``geometry``: compiled closed form for slender
+    leg sections, the control plant's otherwise."""
+    try:
+        return CompiledLegSpaceModel(geometry)
+    except ValueError:
+        return LegSpaceDynamics(geometry)

@@ -64,21 +64,18 @@ class FkEstimator(LeafSystem):
 
     def _store(self, context, discrete_state, warm):
         r = self.leg_lengths_input.Eval(context)
-        fallback = 0.0
-        result = None
-        if warm:
-            result = self.fk.solve(r, initial_guess=context.get_discrete_state(
-                self._guess).get_value())
-            if not result.converged:
-                result, fallback = None, 1.0
-        if result is None:
-            result = self.fk.solve(r)
-        if not result.converged:
-            raise RuntimeError(
-                f"FK estimator: no pose for the measured leg lengths {np.round(r, 6)} m at "
-                f"t = {context.get_time():.4f} s (residual {result.residual:.3g} m)")
-        discrete_state.get_mutable_vector(self._pose).SetFromVector(
-            np.concatenate([result.position, result.quaternion]))
-        discrete_state.get_mutable_vector(self._status).SetFromVector(
-            [1.0, float(result.iterations), float(result.residual), fallback])
-        discrete_state.get_mutable_vector(self._guess).SetFromVector(result.dual_quaternion)
+        pose = discrete_state.get_mutable_vector(self._pose).get_mutable_value()
+        status = discrete_state.get_mutable_vector(self._status).get_mutable_value()
+        rho = discrete_state.get_mutable_vector(self._guess).get_mutable_value()
+        lm = self.fk.lm
+        status[3] = 0.0
+        if warm and lm.solve_into(r, context.get_discrete_state(self._guess).get_value(),
+                                  pose, status, rho):
+            return
+        status[3] = 1.0 if warm else 0.0
+        if np.all(np.isfinite(r)) and np.all(r > 0) and \
+                lm.solve_into(r, self.fk.initializer.guess(r), pose, status, rho):
+            return
+        raise RuntimeError(
+            f"FK estimator: no pose for the measured leg lengths {np.round(r, 6)} m at "
+            f"t = {context.get_time():.4f} s (residual {status[2]:.3g} m)")
