@@ -11,11 +11,20 @@ then a per-step cost table of every system of each loop: an instrumented run tim
 system's callbacks (µs per step, calls per step); the C++ systems (plant, sensors, trajectory
 source, loggers) and Drake's own dispatch are the rest.
 
+Then forward kinematics: one ``ForwardKinematics.solve`` (SVR guess + LM, the Python call
+included), a batch of 2000, and the first solve in a fresh process (beside the first call of a
+trivial cached numba kernel in another fresh process: the floor of any numba code); and, with
+``--reproduce``, the wall time of ``gsp-drake reproduce``.
+
     python scripts/closed_loop_benchmark.py [--repeats 5] [--scenario complex_trajectory]
+                                            [--reproduce]
 """
 
 import argparse
 import functools
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -24,8 +33,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from gsp_drake import ForwardKinematics, GspGeometry, inverse_kinematics
 from gsp_drake.control import LegController
 from gsp_drake.control.base import LegController as _Base
+from gsp_drake.kinematics import Workspace, sample_poses
 from gsp_drake.model import add_gsp
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
 from gsp_drake.simulation.disturbance import PlatformDisturbance
@@ -111,11 +122,91 @@ def instrumented(make_loop):
     return loop, timers
 
 
+FIRST_SOLVE = """
+import time
+start = time.perf_counter()
+from gsp_drake import ForwardKinematics, GspGeometry
+imported = time.perf_counter()
+geometry = GspGeometry.default()
+fk = ForwardKinematics(geometry)
+built = time.perf_counter()
+fk.solve(geometry.home_leg_lengths + 0.01)
+solved = time.perf_counter()
+print(imported - start, built - imported, solved - built)
+"""
+NUMBA_FLOOR = """
+import time
+from numba import njit
+@njit(cache=True)
+def one(x):
+    return x + 1.0
+start = time.perf_counter()
+one(1.0)
+print(time.perf_counter() - start)
+"""
+
+
+def _fresh(code, runs=3):
+    """Runs ``code`` as a file in fresh processes (after one run that fills numba's cache);
+    returns the numbers each run printed."""
+    with tempfile.TemporaryDirectory() as folder:
+        script = f"{folder}/probe.py"
+        with open(script, "w") as handle:
+            handle.write(code)
+        results = []
+        for _ in range(runs + 1):
+            done = subprocess.run([sys.executable, script], capture_output=True, text=True,
+                                  cwd=folder, check=True)
+            results.append([float(v) for v in done.stdout.split()])
+    return results[1:]
+
+
+def fk_figures(repeats):
+    geometry = GspGeometry.default()
+    fk = ForwardKinematics(geometry)
+    position, quaternion = sample_poses(geometry, Workspace(), 2000, np.random.default_rng(1))
+    r = inverse_kinematics(geometry, position, quaternion)
+    fk.solve(r)
+    single = []
+    for row in r:
+        start = time.perf_counter()
+        fk.solve(row)
+        single.append(time.perf_counter() - start)
+    batch, guess = [], []
+    for _ in range(max(repeats, 5)):
+        start = time.perf_counter()
+        fk.initializer.guess(r)
+        guess.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        fk.solve(r)
+        batch.append(time.perf_counter() - start)
+    first = _fresh(FIRST_SOLVE)
+    floor = [f[0] for f in _fresh(NUMBA_FLOOR)]
+    print("\nforward kinematics (medians)")
+    print(f"  one solve, SVR guess + LM, Python call included: {np.median(single) * 1e6:.1f} µs")
+    print(f"  batch of 2000: {np.median(batch) * 1e3:.2f} ms (the SVR guess alone "
+          f"{np.median(guess) * 1e3:.2f} ms: 2000 x 993 kernel values; LM the rest)")
+    print(f"  fresh process: import {np.median([f[0] for f in first]) * 1e3:.0f} ms, "
+          f"ForwardKinematics() {np.median([f[1] for f in first]) * 1e3:.0f} ms, first solve "
+          f"{np.median([f[2] for f in first]) * 1e3:.0f} ms; the first call of a trivial "
+          f"cached numba kernel in a fresh process: {np.median(floor) * 1e3:.0f} ms")
+
+
+def reproduce_time():
+    with tempfile.TemporaryDirectory() as folder:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "gsp_drake.cli", "reproduce", "--out", folder],
+                       check=True, capture_output=True)
+        return time.perf_counter() - start
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--scenario", default="complex_trajectory")
+    parser.add_argument("--reproduce", action="store_true",
+                        help="also time gsp-drake reproduce (about 15 s)")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
     steps = int(round(scenario.duration / scenario.time_step))
@@ -164,6 +255,9 @@ def main():
                 print(f"{row:<44}{seconds / steps * 1e6:9.1f}{calls / steps:12.2f}")
         rest = wall - replay - python_total
         print(f"{'C++ systems, loggers, Drake dispatch (rest)':<44}{rest / steps * 1e6:9.1f}")
+    fk_figures(args.repeats)
+    if args.reproduce:
+        print(f"\ngsp-drake reproduce: {reproduce_time():.1f} s")
 
 
 if __name__ == "__main__":
