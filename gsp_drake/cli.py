@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gsp_drake import files
 from gsp_drake.control.registry import CONTROLLERS, controller_names, make_controller
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.model.sdf import default_sdf_path, write_sdf
@@ -16,7 +17,12 @@ from gsp_drake.study import cases, fk_report, fk_study, plots, tables
 from gsp_drake.study.paper import CASES
 
 
+class RunDivergedError(Exception):
+    """A simulated run that diverged: a result, reported in one line with exit status 1."""
+
+
 def _fk_benchmark(args):
+    files.writable_folder(args.out)
     print(f"Case 4: forward kinematics over {args.points} random workspace poses")
     study = fk_study.run_study(points=args.points, seed=args.seed,
                                scipy_points=args.scipy_points)
@@ -28,46 +34,69 @@ def _fk_benchmark(args):
 def _simulate(args):
     scenario = load_scenario(args.scenario)
     controller = make_controller(args.controller)
-    out = Path(args.out)
+    out = files.writable_folder(args.out)
     print(f"simulating {scenario.name} with {args.controller} ({scenario.duration} s) ...")
     metrics, signals = cases.run_case(scenario, controller)
     name = f"{scenario.name}_{args.controller}"
     cases.save_run(out, name, metrics, signals)
+    if metrics["status"] != "ok":
+        raise RunDivergedError(f"the run diverged at t = {metrics['diverged_at_s']:.4f} s "
+                          f"({metrics['signal']}): {metrics['message']}; wrote "
+                          f"{out / (name + '.json')} (status, no metrics) and the signals up "
+                          "to then")
     plots.plot_run(signals, out / f"{name}.png", f"{scenario.name}: {args.controller}")
     print(json.dumps(metrics, indent=1))
     print(f"wrote {out / (name + '.json')}, {out / (name + '.npz')}, {out / (name + '.png')}")
 
 
 def _reproduce(args):
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = files.writable_folder(args.out)
     start = time.perf_counter()
     metrics, signals = {}, {}
-    for case in CASES:
-        metrics[case], signals[case] = {}, {}
-        for name in CONTROLLERS:
-            m, s = cases.run_case(case, name)
-            metrics[case][name], signals[case][name] = m, s
-            print(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} "
-                  f"avg error {np.mean(m['average_tracking_error_m']):.2e} m, effort "
-                  f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s",
-                  flush=True)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
-    tables.write_tables(metrics, out)
-    plots.write_figures(signals, out)
-    print(f"[{time.perf_counter() - start:6.1f} s] Case 4: forward kinematics ({args.fk_points} "
-          "points) ...", flush=True)
-    fk = fk_study.run_study(points=args.fk_points, scipy_points=min(args.fk_points, 500),
-                            log=lambda *_: None)
-    fk_report.write_outputs(fk, out)
+    done, written = [], []
+    try:
+        _reproduce_runs(metrics, signals, done, start)
+        files.write_json(out / "metrics.json", metrics)
+        written.append("metrics.json")
+        tables.write_tables(metrics, out)
+        written.append("tables.md/csv")
+        plots.write_figures(signals, out)
+        written.append("fig05..fig14")
+        print(f"[{time.perf_counter() - start:6.1f} s] Case 4: forward kinematics "
+              f"({args.fk_points} points) ...", flush=True)
+        fk = fk_study.run_study(points=args.fk_points, scipy_points=min(args.fk_points, 500),
+                                log=lambda *_: None)
+        fk_report.write_outputs(fk, out)
+    except KeyboardInterrupt:
+        total = len(CASES) * len(CONTROLLERS)
+        print(f"gsp-drake: interrupted after {len(done)} of {total} runs"
+              f"{' (' + ', '.join(done) + ')' if done else ''}; written to {out}: "
+              f"{', '.join(written) or 'nothing'} (each file whole)", file=sys.stderr)
+        raise SystemExit(130) from None
     print(fk_report.format_table(fk))
     print(f"[{time.perf_counter() - start:6.1f} s] wrote {out}/metrics.json, tables.md, "
           "tables.csv, fig05..fig14 PNGs, fk_study.*")
 
 
+def _reproduce_runs(metrics, signals, done, start):
+    for case in CASES:
+        metrics[case], signals[case] = {}, {}
+        for name in CONTROLLERS:
+            m, s = cases.run_case(case, name)
+            if m["status"] != "ok":
+                raise RunDivergedError(f"{case} with {name} diverged: {m['message']}")
+            metrics[case][name], signals[case][name] = m, s
+            done.append(f"{case}/{name}")
+            print(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} "
+                  f"avg error {np.mean(m['average_tracking_error_m']):.2e} m, effort "
+                  f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s",
+                  flush=True)
+
+
 def _generate_model(args):
     geometry = GspGeometry.from_yaml(args.geometry) if args.geometry else GspGeometry.default()
     out = Path(args.out) if args.out else default_sdf_path()
+    files.writable_folder(out.parent, "--out's folder")
     write_sdf(geometry, out)
     print(f"wrote {out}")
 
@@ -79,9 +108,16 @@ def _positive_int(text):
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its refusals in one line (no usage block): ``gsp-drake: error: ...``."""
+
+    def error(self, message):
+        self.exit(2, f"gsp-drake: error: {self.prog.split()[-1]}: {message}\n")
+
+
 def build_parser():
-    parser = argparse.ArgumentParser(prog="gsp-drake", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="gsp-drake", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     fk = sub.add_parser("fk-benchmark", help="Case 4: the forward-kinematics study")
     fk.add_argument("--points", type=_positive_int, default=2000)
     fk.add_argument("--scipy-points", type=_positive_int, default=None,
@@ -113,9 +149,14 @@ def main(argv=None):
         return stop.code
     try:
         args.run(args)
-    except (ValueError, RuntimeError) as error:
+    except ValueError as error:  # a user's mistake, refused before running
         print(f"gsp-drake: error: {error}", file=sys.stderr)
         return 2
+    except RunDivergedError as diverged:
+        print(f"gsp-drake: {diverged}", file=sys.stderr)
+        return 1
+    except SystemExit as stop:
+        return stop.code
     return 0
 
 

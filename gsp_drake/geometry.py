@@ -6,8 +6,10 @@ import hashlib
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from gsp_drake.errors import one_line
 from gsp_drake.resources import model_file
 
 TABLE1_YAML = "gsp_table1.yaml"
@@ -41,8 +43,8 @@ def _read_geometry_file(path):
     path = Path(path)
     try:
         loaded = yaml_load_typed(schema=_geometry_file_schema(), filename=str(path))
-    except (RuntimeError, OSError, TypeError, ValueError) as error:
-        raise ValueError(f"cannot read the geometry file {path}: {error}") from None
+    except (RuntimeError, OSError, TypeError, ValueError, yaml.YAMLError) as error:
+        raise ValueError(f"cannot read the geometry file {path}: {one_line(error)}") from None
     return {k: v for k, v in dataclasses.asdict(loaded).items() if v is not None}
 
 

@@ -9,7 +9,7 @@ from gsp_drake.control import LegController, controller_names
 from gsp_drake.simulation import build_closed_loop, simulate
 from gsp_drake.simulation.estimator import FkEstimator
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
-from gsp_drake.study.cases import run_case
+from gsp_drake.study.cases import run_case, run_metrics
 
 ALL = tuple(controller_names())
 
@@ -95,9 +95,14 @@ class _NanAfter(LegController):
 
 
 def test_a_users_controller_swaps_in_and_a_nan_force_stops_the_run():
-    scenario = load_scenario("vertical_lift")
-    with pytest.raises(RuntimeError, match=r"leg_forces are not finite at t = 0\.05"):
-        simulate(build_closed_loop(scenario, _NanAfter()))
+    run = simulate(build_closed_loop(load_scenario("vertical_lift"), _NanAfter()))
+    assert run.status == "diverged"
+    assert run.failure.signal == "leg_forces" and run.failure.time == pytest.approx(0.05)
+    assert "leg_forces are not finite at t = 0.0500" in str(run.failure)
+    # The logs stop at the step before: no NaN in what was recorded.
+    assert run.signals["time"][-1] < 0.05 and np.all(np.isfinite(run.signals["leg_forces"]))
+    metrics, _ = run_metrics(run)
+    assert metrics["status"] == "diverged" and "average_tracking_error_m" not in metrics
 
 
 def test_fk_estimator_modes_agree_and_unreachable_lengths_stop(geometry, poses):
@@ -159,13 +164,13 @@ def test_scenarios_load_and_bad_ones_are_refused(tmp_path):
     with pytest.raises(ValueError, match="malformed scenario file"):
         load_scenario(bad)
     bad.write_text("duration: -1.0\n")
-    with pytest.raises(ValueError, match="duration must be positive"):
+    with pytest.raises(ValueError, match=r"bad.yaml: scenario bad: duration = -1.0: must be > 0"):
         load_scenario(bad)
     bad.write_text("trajectory:\n  x:\n    - {kind: square, amplitude: 0.1}\n")
     with pytest.raises(ValueError, match=r"trajectory.x\[0\]: kind"):
         load_scenario(bad)
     bad.write_text("disturbance:\n  force: [0, 0]\n")
-    with pytest.raises(ValueError, match="disturbance.force must be 3"):
+    with pytest.raises(ValueError, match=r"disturbance.force = \[0.0, 0.0\]: must be 3"):
         load_scenario(bad)
     bad.write_text("trajectory:\n  z:\n    - {kind: ramp, amplitude: 0.5, start: 0.5, "
                    "duration: 1.0}\n")
@@ -245,7 +250,6 @@ def test_a_model_based_controller_needs_the_estimator():
 
 def test_an_open_loop_chain_stops_the_run():
     from pydrake.math import RigidTransform
-    from pydrake.systems.analysis import Simulator
 
     loop = build_closed_loop(load_scenario("vertical_lift"), "pd")
     context = loop.diagram.CreateDefaultContext()
@@ -253,7 +257,6 @@ def test_an_open_loop_chain_stops_the_run():
     pc = gsp.plant.GetMyMutableContextFromRoot(context)
     gsp.plant.SetFreeBodyPose(pc, gsp.platform,
                               RigidTransform(gsp.geometry.home_position + [0.0, 0.0, 0.01]))
-    simulator = Simulator(loop.diagram, context)
-    with pytest.raises(RuntimeError, match=r"loop-closure gap reached .* at t = 0\.0000 s"):
-        simulator.Initialize()
-        simulator.AdvanceTo(0.05)
+    run = simulate(loop, context)
+    assert run.status == "diverged" and run.failure.signal == "loop_closure_gaps"
+    assert "loop-closure gap reached" in str(run.failure) and run.failure.time == 0.0

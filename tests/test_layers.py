@@ -9,8 +9,8 @@ import gsp_drake
 
 PACKAGE = Path(gsp_drake.__file__).resolve().parent
 # Bottom to top; the README's "Layout" section states the same rule.
-LAYERS = ["resources", "geometry", "kinematics", "model", "control", "simulation", "study",
-          "cli"]
+LAYERS = ["errors", "files", "resources", "geometry", "kinematics", "model", "control",
+          "simulation", "study", "cli"]
 
 
 def _module_name(path):
@@ -27,11 +27,12 @@ def _imports(path):
             found.update(a.name for a in node.names if a.name.startswith("gsp_drake"))
         elif isinstance(node, ast.ImportFrom) and node.module and \
                 node.module.startswith("gsp_drake"):
-            found.add(node.module)
-            # "from gsp_drake.study import cases" imports the module gsp_drake.study.cases
-            found.update(f"{node.module}.{a.name}" for a in node.names
-                         if (PACKAGE.parent / f"{node.module}.{a.name}".replace(".", "/")
-                             ).with_suffix(".py").exists())
+            # "from gsp_drake.study import cases" imports the module gsp_drake.study.cases;
+            # "from gsp_drake.study import CASES" a name of the package gsp_drake.study.
+            for alias in node.names:
+                target = f"{node.module}.{alias.name}"
+                is_module = (PACKAGE.parent / target.replace(".", "/")).with_suffix(".py")
+                found.add(target if is_module.exists() else node.module)
     return found
 
 

@@ -12,6 +12,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from gsp_drake.errors import DivergenceError
 from gsp_drake.model.dynamics import LegSpaceTerms
 
 
@@ -180,8 +181,9 @@ class LegController(LeafSystem):
         e1, e2 = self.errors(context)
         f = self.forces(context, e1, e2)
         if not math.isfinite(f.sum()):
-            raise RuntimeError(f"{type(self).__name__}: the controller's leg_forces are not "
-                               f"finite at t = {context.get_time():.4f} s: {f}")
+            raise DivergenceError(f"{type(self).__name__}: the controller's leg_forces are not "
+                           f"finite at t = {context.get_time():.4f} s: {f}",
+                           context.get_time(), "leg_forces")
         output.SetFromVector(f)
 
     def forces(self, context, e1, e2):

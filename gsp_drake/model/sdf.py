@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
+from gsp_drake import files
 from gsp_drake.resources import model_file
 
 MODEL_NAME = "gough_stewart"
@@ -130,5 +131,5 @@ def make_sdf(geometry):
 
 
 def write_sdf(geometry, path):
-    Path(path).write_text(make_sdf(geometry))
+    files.write_text(path, make_sdf(geometry))
     return Path(path)

@@ -19,10 +19,11 @@ import numpy as np
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import LogVectorOutput, Saturation, VectorLogSink
 
 from gsp_drake.control.base import LegController
 from gsp_drake.control.registry import make_controller
+from gsp_drake.errors import DivergenceError
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.model.plant import GspPlant, add_gsp
@@ -30,6 +31,7 @@ from gsp_drake.simulation.desired_trajectory import DesiredSamples, make_desired
 from gsp_drake.simulation.disturbance import PlatformDisturbance
 from gsp_drake.simulation.dynamics_model import LegSpaceDynamicsSystem
 from gsp_drake.simulation.estimator import FkEstimator
+from gsp_drake.simulation.faults import FailedLeg, LegSensorFaults
 from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.simulation.sensors import make_leg_sensors
 from gsp_drake.simulation.watchdog import LoopClosureWatchdog
@@ -127,23 +129,45 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
     plant = gsp.plant
     sensors = builder.AddSystem(make_leg_sensors(gsp))
     builder.Connect(plant.get_state_output_port(), sensors.GetInputPort("plant_state"))
+    lengths_port = sensors.GetOutputPort("leg_lengths")
+    velocities_port = sensors.GetOutputPort("leg_velocities")
+    faults = scenario.faults
+    sensor_faults = None
+    if faults.sensor_noise_std or faults.sensor_faults() or faults.sensor_delay_steps:
+        sensor_faults = builder.AddNamedSystem("leg_sensor_faults", LegSensorFaults(
+            faults, h, run_steps(scenario), gsp.home_leg_lengths))
+        builder.Connect(lengths_port, sensor_faults.leg_lengths_input)
+        builder.Connect(velocities_port, sensor_faults.leg_velocities_input)
+        lengths_port = sensor_faults.measured_leg_lengths_output
+        velocities_port = sensor_faults.measured_leg_velocities_output
     trajectory = builder.AddSystem(make_desired_trajectory(desired))
     controller.bind_time_step(h)
     builder.AddNamedSystem("controller", controller)
-    builder.Connect(sensors.GetOutputPort("leg_lengths"), controller.leg_lengths_input)
-    builder.Connect(sensors.GetOutputPort("leg_velocities"), controller.leg_velocities_input)
+    builder.Connect(lengths_port, controller.leg_lengths_input)
+    builder.Connect(velocities_port, controller.leg_velocities_input)
     for name in ("desired_leg_lengths", "desired_leg_velocities", "desired_leg_accelerations"):
         builder.Connect(trajectory.GetOutputPort(name), controller.GetInputPort(name))
     estimator = dynamics = None
     if with_estimator:
         estimator = builder.AddNamedSystem(
             "fk_estimator", FkEstimator(geometry, period=h, mode=scenario.fk_mode))
-        builder.Connect(sensors.GetOutputPort("leg_lengths"), estimator.leg_lengths_input)
+        builder.Connect(lengths_port, estimator.leg_lengths_input)
         dynamics = builder.AddNamedSystem("dynamics_model", LegSpaceDynamicsSystem(geometry))
         builder.Connect(estimator.pose_estimate_output, dynamics.pose_estimate_input)
-        builder.Connect(sensors.GetOutputPort("leg_velocities"), dynamics.leg_velocities_input)
+        builder.Connect(velocities_port, dynamics.leg_velocities_input)
         builder.Connect(dynamics.leg_space_dynamics_output, controller.leg_space_dynamics_input)
-    builder.Connect(controller.leg_forces_output, plant.get_actuation_input_port())
+    applied_port = controller.leg_forces_output
+    if faults.force_saturation is not None:
+        limit = np.full(6, float(faults.force_saturation))
+        saturation = builder.AddNamedSystem("force_saturation", Saturation(-limit, limit))
+        builder.Connect(applied_port, saturation.get_input_port())
+        applied_port = saturation.get_output_port()
+    if faults.failed_leg is not None:
+        failed = builder.AddNamedSystem("failed_leg",
+                                        FailedLeg(faults.failed_leg, faults.failed_time))
+        builder.Connect(applied_port, failed.leg_forces_input)
+        applied_port = failed.applied_leg_forces_output
+    builder.Connect(applied_port, plant.get_actuation_input_port())
     disturbance = builder.AddNamedSystem(
         "disturbance", PlatformDisturbance(gsp, scenario.disturbance, time_step=h))
     builder.Connect(disturbance.spatial_forces_output,
@@ -158,6 +182,10 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
         "leg_forces": controller.leg_forces_output,
         "loop_closure_gaps": watchdog.loop_closure_gaps_output,
     }
+    if sensor_faults is not None:
+        logged["measured_leg_lengths"] = lengths_port
+    if applied_port is not controller.leg_forces_output:
+        logged["applied_leg_forces"] = applied_port
     if estimator is not None:
         logged["pose_estimate"] = estimator.pose_estimate_output
         logged["fk_status"] = estimator.fk_status_output
@@ -173,42 +201,50 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
 
 @dataclasses.dataclass
 class Run:
-    """A finished run: logged signals by name (``time`` first, then one row per step) and the
-    wall time of ``AdvanceTo``."""
+    """A run: logged signals by name (``time`` first, then one row per step, up to where it
+    stopped), the wall time of ``AdvanceTo``, and its ``status``: "ok", or "diverged" with the
+    ``DivergenceError`` that stopped it (its time and signal). A diverged run's signals are for
+    looking at what happened, not results."""
 
     loop: ClosedLoop
     signals: dict[str, np.ndarray]
     wall_time_s: float
+    status: str = "ok"
+    failure: DivergenceError | None = None
 
 
 def simulate(loop: ClosedLoop, context: Context | None = None) -> Run:
     """Runs the loop's scenario with Drake's Simulator from ``context`` (default: the
     Diagram's default Context: home pose at rest, the scenario's values) and collects the
-    logs. Raises RuntimeError naming the time and the signal if the run diverges (FK failure,
-    non-finite force, loop gap above 1 mm)."""
+    logs. A run that diverges (loop gap above 1 mm, non-finite force, no FK pose) stops at that
+    step and comes back with status "diverged"."""
     context = context or loop.diagram.CreateDefaultContext()
     simulator = Simulator(loop.diagram, context)
-    simulator.Initialize()
     start = time.perf_counter()
-    simulator.AdvanceTo(loop.scenario.duration)
+    failure = None
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(loop.scenario.duration, interruptible=False)
+    except DivergenceError as error:
+        failure = error
     wall = time.perf_counter() - start
-    return Run(loop=loop, signals=collect_signals(loop, context), wall_time_s=wall)
+    return Run(loop=loop, signals=collect_signals(loop, context), wall_time_s=wall,
+               status="ok" if failure is None else "diverged", failure=failure)
 
 
 def collect_signals(loop: ClosedLoop, context: Context) -> dict[str, np.ndarray]:
     """The run's signals by name, one row per step: the logged ones, the leg encoders'
     r = r_home + q_prismatic and ṙ from the logged state, the desired samples and the
     disturbance at those steps."""
-    signals = {}
-    for key, logger in loop.loggers.items():
-        log = logger.FindLog(context)
-        signals["time"] = log.sample_times().copy()
-        signals[key] = log.data().T.copy()
+    logs = {key: logger.FindLog(context) for key, logger in loop.loggers.items()}
+    n = min(log.num_samples() for log in logs.values())  # a run stopped mid-step: all alike
+    signals = {"time": logs["plant_state"].sample_times()[:n].copy()}
+    for key, log in logs.items():
+        signals[key] = log.data()[:, :n].T.copy()
     state, gsp = signals["plant_state"], loop.gsp
     nq = gsp.plant.num_positions()
     signals["leg_lengths"] = state[:, gsp.prismatic_position_indices()] + gsp.home_leg_lengths
     signals["leg_velocities"] = state[:, nq + gsp.prismatic_velocity_indices()]
-    n = len(signals["time"])
     for key in ("desired_leg_lengths", "desired_leg_velocities", "desired_leg_accelerations",
                 "desired_pose"):
         signals[key] = getattr(loop.desired, key)[:n].copy()

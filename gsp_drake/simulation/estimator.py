@@ -3,6 +3,7 @@
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from gsp_drake.errors import DivergenceError
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.forward import ForwardKinematics
 from gsp_drake.kinematics.poses import dual_quaternion
@@ -76,6 +77,7 @@ class FkEstimator(LeafSystem):
         if np.all(np.isfinite(r)) and np.all(r > 0) and \
                 lm.solve_into(r, self.fk.initializer.guess(r), pose, status, rho):
             return
-        raise RuntimeError(
+        raise DivergenceError(
             f"FK estimator: no pose for the measured leg lengths {np.round(r, 6)} m at "
-            f"t = {context.get_time():.4f} s (residual {status[2]:.3g} m)")
+            f"t = {context.get_time():.4f} s (residual {status[2]:.3g} m)",
+            context.get_time(), "pose_estimate")

@@ -3,6 +3,7 @@ run at the step it diverges."""
 
 from pydrake.systems.framework import LeafSystem
 
+from gsp_drake.errors import DivergenceError
 from gsp_drake.model.plant import GspPlant, loop_closure_gaps_from_positions
 
 
@@ -35,6 +36,7 @@ class LoopClosureWatchdog(LeafSystem):
         x = self.plant_state_input.Eval(context)
         gaps = loop_closure_gaps_from_positions(x[:self._nq], *self._kernel_arguments)
         if not gaps.max() <= self.limit:
-            raise RuntimeError(f"the loop-closure gap reached {gaps.max():.3g} m at t = "
-                               f"{context.get_time():.4f} s: the simulation diverged")
+            raise DivergenceError(f"the loop-closure gap reached {gaps.max():.3g} m (limit "
+                           f"{self.limit:g} m) at t = {context.get_time():.4f} s: the "
+                           "simulation diverged", context.get_time(), "loop_closure_gaps")
         output.SetFromVector(gaps)

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gsp_drake import files
+
 
 def format_table(study):
     head = (f"{'guess':<11}{'guess us':>14}{'LM us':>14}{'solve us':>10}{'iters':>7}"
@@ -59,7 +61,7 @@ def plot_study(study, path):
     fig.suptitle(f"Forward kinematics over {study['points']} workspace poses (Fig. 15 "
                  "equivalent)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    files.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -70,6 +72,6 @@ def write_outputs(study, out_dir):
     public = json.loads(json.dumps(study))
     for row in public["initializers"].values():
         row.pop("_samples_us")
-    (out_dir / "fk_study.json").write_text(json.dumps(public, indent=1) + "\n")
-    (out_dir / "fk_study.txt").write_text(format_table(study) + "\n")
+    files.write_json(out_dir / "fk_study.json", public)
+    files.write_text(out_dir / "fk_study.txt", format_table(study) + "\n")
     return out_dir

@@ -34,3 +34,30 @@ def tracking_metrics(time, e1, forces, time_step, final_window=1.0, convergence_
         "force_total_variation_N": np.sum(np.abs(np.diff(forces, axis=0)), axis=0).tolist(),
         "peak_tracking_error_final_1s_m": e1[final].max(axis=0).tolist(),
     }
+
+
+def limit_events(time, lengths, forces, stroke_limits, force_limit, tolerance=1e-4):
+    """The moments a user must know of, per leg: at a stroke limit (within ``tolerance`` m of
+    it or past it: the plant's limits are compliant) and a commanded force beyond the plant's
+    effort limit (which the plant clamps). Each event: leg (1-6), first time (s), total time
+    (s), and the worst value (m past the limit; N commanded)."""
+    time = np.asarray(time)
+    step = float(np.median(np.diff(time))) if len(time) > 1 else 0.0
+    low, high = stroke_limits
+    events = {"stroke_limit": [], "force_clamped": []}
+    for leg in range(6):
+        r, f = lengths[:, leg], forces[:, leg]
+        at_stroke = (r <= low + tolerance) | (r >= high - tolerance)
+        if at_stroke.any():
+            overshoot = np.maximum(low - r, r - high)
+            events["stroke_limit"].append({
+                "leg": leg + 1, "first_time_s": float(time[at_stroke][0]),
+                "total_time_s": float(at_stroke.sum() * step),
+                "worst_past_limit_m": float(max(overshoot.max(), 0.0))})
+        clamped = np.abs(f) > force_limit
+        if clamped.any():
+            events["force_clamped"].append({
+                "leg": leg + 1, "first_time_s": float(time[clamped][0]),
+                "total_time_s": float(clamped.sum() * step),
+                "worst_commanded_N": float(np.abs(f).max())})
+    return events

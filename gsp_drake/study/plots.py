@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gsp_drake import files
 from gsp_drake.control.registry import CONTROLLERS
 
 
@@ -33,7 +34,7 @@ def _lines(ax, runs, names, fn, leg, scale=1.0, lw=1.0):
 
 def _save(fig, out_dir, name):
     fig.tight_layout()
-    fig.savefig(Path(out_dir) / name, dpi=110)
+    files.save_figure(fig, Path(out_dir) / name, dpi=110)
     _plt().close(fig)
 
 
@@ -158,7 +159,7 @@ def plot_run(signals, out_path, title):
     ax[0].legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out_path, dpi=110)
+    files.save_figure(fig, out_path, dpi=110)
     plt.close(fig)
 
 

@@ -1,8 +1,10 @@
 """The paper's Tables 2 and 3 (Case 2) beside ours, as Markdown and CSV."""
 
 import csv
+import io
 from pathlib import Path
 
+from gsp_drake import files
 from gsp_drake.control.registry import CONTROLLERS
 from gsp_drake.study.paper import (
     PAPER_TABLE2_CONVERGENCE,
@@ -50,15 +52,16 @@ def write_tables(metrics, out_dir):
     md += ["", "## Chattering: total variation of each force Σ|f[k+1] - f[k]| (N)", "",
            "| method | ours |", "|---|---|"]
     md += [f"| {r['method']} | {_fmt(r['force_total_variation_N'], 4)} |" for r in rows]
-    (out_dir / "tables.md").write_text("\n".join(md) + "\n")
-    with open(out_dir / "tables.csv", "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["table", "method", "source"] + [f"leg_{k}" for k in range(1, 7)])
-        for r in rows:
-            for table, key in (("average_error_m", "avg_error_m"),
-                               ("convergence_steps", "convergence_steps"),
-                               ("effort_N2s", "effort_N2s")):
-                for source in ("ours", "paper"):
-                    values = r[f"{key}_{source}"]
-                    if values is not None:
-                        writer.writerow([table, r["method"], source, *values])
+    files.write_text(out_dir / "tables.md", "\n".join(md) + "\n")
+    handle = io.StringIO(newline="")
+    writer = csv.writer(handle)
+    writer.writerow(["table", "method", "source"] + [f"leg_{k}" for k in range(1, 7)])
+    for r in rows:
+        for table, key in (("average_error_m", "avg_error_m"),
+                           ("convergence_steps", "convergence_steps"),
+                           ("effort_N2s", "effort_N2s")):
+            for source in ("ours", "paper"):
+                values = r[f"{key}_{source}"]
+                if values is not None:
+                    writer.writerow([table, r["method"], source, *values])
+    files.write_text(out_dir / "tables.csv", handle.getvalue())
