@@ -86,11 +86,10 @@ class LegSensorFaults(LeafSystem):
         discrete_state.get_mutable_vector(self._oldest_velocities).SetFromVector(new[-1, 6:])
 
     def _first(self, context, discrete_state):
-        # The initial buffer is the assembled state at rest; only the newest entry is measured.
-        buffer = context.get_discrete_state(self._buffer).get_value().reshape(self._depth, 12)
+        # Before t = 0 the platform rested where it starts: every earlier measurement is the
+        # one of t = 0.
         stuck = discrete_state.get_mutable_vector(self._stuck).get_mutable_value()
-        buffer = buffer.copy()
-        buffer[0] = self._measure(context, 0, stuck)
+        buffer = np.tile(self._measure(context, 0, stuck), (self._depth, 1))
         discrete_state.get_mutable_vector(self._buffer).SetFromVector(buffer.ravel())
         discrete_state.get_mutable_vector(self._oldest_lengths).SetFromVector(buffer[-1, :6])
         discrete_state.get_mutable_vector(self._oldest_velocities).SetFromVector(buffer[-1, 6:])
