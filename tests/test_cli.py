@@ -1,7 +1,10 @@
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 from gsp_drake.cli import main
 from gsp_drake.geometry import GspGeometry
@@ -65,3 +68,53 @@ def model_scenario(name):
     from gsp_drake.resources import scenario_dir
 
     return (scenario_dir() / f"{name}.yaml").read_text()
+
+
+BAD_INPUTS = [  # the README's "bad input tried -> what the user sees" table
+    ("name: [unclosed\n", [], "malformed scenario file .*: expected ',' or ']'"),
+    ("duration: 1e9\n", [], r"duration = 1000000000.0: 1e\+12 steps .* would log 1.14 PiB"),
+    ("time_step: 0.5\n", [], r"time_step = 0.5: must be in \(0, 0.01\]"),
+    ("duration: two\n", [], "duration = 'two': must be a number"),
+    ("wind: 3\n", [], r"The fields \['wind'\] were unknown"),
+    ("faults: {failed_leg: 9, failed_time: 1.0}\n", [], "faults.failed_leg = 9"),
+    ("duration: 0.1\n", ["--out", "/proc/results"], "--out /proc/results: cannot write there"),
+]
+
+
+@pytest.mark.parametrize("text, extra, message", BAD_INPUTS)
+def test_bad_input_is_refused_in_one_line_before_running(tmp_path, capsys, text, extra,
+                                                         message):
+    scenario = tmp_path / "bad.yaml"
+    scenario.write_text(text)
+    out = ["--out", str(tmp_path / "out")] if not extra else extra
+    assert main(["simulate", "--scenario", str(scenario), "--controller", "pd", *out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("gsp-drake: error:"), err
+    assert re.search(message, err), err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_a_diverging_run_is_reported_not_measured(tmp_path, capsys):
+    scenario = tmp_path / "push.yaml"
+    scenario.write_text("duration: 0.5\ndisturbance: {force: [0.0, 0.0, 1.0e6]}\n")
+    assert main(["simulate", "--scenario", str(scenario), "--controller", "pd",
+                 "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "diverged at t = 0.0010 s (loop_closure_gaps)" in err
+    metrics = json.loads((tmp_path / "push_pd.json").read_text())
+    assert metrics["status"] == "diverged" and metrics["signal"] == "loop_closure_gaps"
+    assert "average_tracking_error_m" not in metrics
+    assert not (tmp_path / "push_pd.png").exists()
+
+
+def test_a_push_to_the_stroke_is_an_event_of_a_valid_run(tmp_path):
+    scenario = tmp_path / "press.yaml"
+    scenario.write_text("duration: 1.0\ndisturbance: {force: [0.0, 0.0, -1500.0]}\n")
+    assert main(["simulate", "--scenario", str(scenario), "--controller", "pd",
+                 "--out", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "press_pd.json").read_text())
+    assert metrics["status"] == "ok"
+    legs = [event["leg"] for event in metrics["events"]["stroke_limit"]]
+    assert legs == [1, 2, 3, 4, 5, 6]
+    assert all(e["first_time_s"] < 0.5 and e["total_time_s"] > 0.1
+               for e in metrics["events"]["stroke_limit"])

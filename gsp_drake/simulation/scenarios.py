@@ -3,6 +3,7 @@
 gsp_drake/simulation/scenarios/."""
 
 import dataclasses
+import types
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +54,10 @@ class FaultsConfig:
     - ``failed_leg`` from ``failed_time`` (s): that leg's force is zero from then on.
 
     The faults act on the leg-length channel; leg velocities come from the plant (a separate
-    velocity sensor), delayed by ``sensor_delay_steps`` like the lengths.
+    velocity sensor), delayed by ``sensor_delay_steps`` like the lengths. With any sensor fault
+    the measurement stream is a discrete-time system (``LegSensorFaults``) that the controller
+    reads at the step it was made, and the FK estimator (itself discrete-time) one step later:
+    the model then lags the measurement by one step (1 ms).
     """
 
     sensor_noise_std: float = 0.0
@@ -169,6 +173,67 @@ class ScenarioConfig:
         return self
 
 
+def _is_number(value):
+    """What drake's loader reads as a float: numbers, and text such as "1e9" (YAML 1.1 reads
+    it as text)."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, (int, float)):
+        return True
+    try:
+        float(value)
+    except (TypeError, ValueError):
+        return False
+    return isinstance(value, str)
+
+
+def _type_problems(raw, schema, prefix=""):
+    """Names the first field of a YAML mapping ``raw`` whose value cannot have the schema's
+    type (pydrake's loader says "could not convert string to float" without the field)."""
+    import typing
+
+    if not isinstance(raw, dict) or not dataclasses.is_dataclass(schema):
+        return None
+    hints = typing.get_type_hints(schema)
+    for key, value in raw.items():
+        kind = hints.get(key)
+        if kind is None:
+            continue  # the loader names unknown fields itself
+        options = [a for a in typing.get_args(kind) if a is not type(None)] \
+            if typing.get_origin(kind) in (typing.Union, types.UnionType) else [kind]
+        if value is None and len(options) < len(typing.get_args(kind) or [0, 0]):
+            continue
+        where = f"{prefix}{key}"
+        for option in options:
+            origin = typing.get_origin(option)
+            if option is float and _is_number(value):
+                break
+            if option is int and isinstance(value, int) and not isinstance(value, bool):
+                break
+            if option is str and isinstance(value, str):
+                break
+            if origin is list and isinstance(value, list):
+                (item,) = typing.get_args(option)
+                for k, element in enumerate(value):
+                    problem = _type_problems(element, item, f"{where}[{k}].") \
+                        if dataclasses.is_dataclass(item) else None
+                    if problem:
+                        return problem
+                    if item is float and not _is_number(element):
+                        return f"{where}[{k}] = {element!r}: must be a number"
+                break
+            if dataclasses.is_dataclass(option) and isinstance(value, dict):
+                problem = _type_problems(value, option, f"{where}.")
+                if problem:
+                    return problem
+                break
+        else:
+            names = {float: "a number", int: "an integer", str: "text"}
+            wanted = " or ".join(names.get(o, getattr(o, "__name__", str(o))) for o in options)
+            return f"{where} = {value!r}: must be {wanted}"
+    return None
+
+
 def scenario_names():
     return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
 
@@ -184,6 +249,9 @@ def load_scenario(name_or_path):
     if not path.is_file():
         raise ValueError(f"no scenario file {path}")
     try:
+        problem = _type_problems(yaml.safe_load(path.read_text()), ScenarioConfig)
+        if problem:
+            raise ValueError(problem)
         config = yaml_load_typed(schema=ScenarioConfig, filename=str(path))
     except (RuntimeError, TypeError, ValueError, yaml.YAMLError, OSError) as error:
         raise ValueError(f"malformed scenario file {path}: {one_line(error)}") from None
