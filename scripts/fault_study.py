@@ -7,8 +7,6 @@ does to each controller (Case 2, 2 s at 1 ms; one run per point).
 
 import argparse
 import copy
-import json
-from pathlib import Path
 
 import matplotlib
 

@@ -118,3 +118,44 @@ def test_a_push_to_the_stroke_is_an_event_of_a_valid_run(tmp_path):
     assert legs == [1, 2, 3, 4, 5, 6]
     assert all(e["first_time_s"] < 0.5 and e["total_time_s"] > 0.1
                for e in metrics["events"]["stroke_limit"])
+
+
+def test_an_interrupted_reproduce_says_what_completed(tmp_path, capsys, monkeypatch):
+    from gsp_drake.study import cases
+
+    real, calls = cases.run_case, []
+
+    def interrupted_after_two(scenario, controller):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(controller)
+        scenario = cases.load_scenario(scenario)
+        scenario.duration = 0.05
+        return real(scenario, controller)
+
+    monkeypatch.setattr(cases, "run_case", interrupted_after_two)
+    assert main(["reproduce", "--out", str(tmp_path)]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted after 2 of 15 runs (vertical_lift/pd, vertical_lift/adaptive_pid)" in err
+    assert "written to" in err and "nothing" in err
+    assert not [p for p in tmp_path.iterdir() if not p.name.startswith(".")]
+
+
+def test_files_are_whole_or_absent(tmp_path, monkeypatch):
+    from gsp_drake import files
+
+    target = tmp_path / "metrics.json"
+    files.write_json(target, {"a": 1})
+
+    def crash(path, **arrays):
+        Path(path).write_bytes(b"half")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(files.np, "savez_compressed", crash)
+    with pytest.raises(OSError, match="disk full"):
+        files.save_npz(tmp_path / "signals.npz", x=[1.0])
+    assert not (tmp_path / "signals.npz").exists()
+    assert list(p.name for p in tmp_path.iterdir()) == ["metrics.json"]  # no temporary left
+    with pytest.raises(ValueError):  # NaN is refused, not written as invalid JSON
+        files.write_json(target, {"a": float("nan")})
+    assert json.loads(target.read_text()) == {"a": 1}
