@@ -123,17 +123,17 @@ def test_a_push_to_the_stroke_is_an_event_of_a_valid_run(tmp_path):
 def test_an_interrupted_reproduce_says_what_completed(tmp_path, capsys, monkeypatch):
     from gsp_drake.study import cases
 
-    real, calls = cases.run_case, []
+    real, calls = cases.run_scenario, []
 
-    def interrupted_after_two(scenario, controller):
+    def interrupted_after_two(scenario, controller, **options):
         if len(calls) == 2:
             raise KeyboardInterrupt
         calls.append(controller)
         scenario = cases.load_scenario(scenario)
         scenario.duration = 0.05
-        return real(scenario, controller)
+        return real(scenario, controller, **options)
 
-    monkeypatch.setattr(cases, "run_case", interrupted_after_two)
+    monkeypatch.setattr(cases, "run_scenario", interrupted_after_two)
     assert main(["reproduce", "--out", str(tmp_path)]) == 130
     err = capsys.readouterr().err
     assert "interrupted after 2 of 15 runs (vertical_lift/pd, vertical_lift/adaptive_pid)" in err

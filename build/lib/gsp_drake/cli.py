@@ -1,0 +1,164 @@
+"""The ``gsp-drake`` command line."""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gsp_drake import files
+from gsp_drake.control.registry import CONTROLLERS, controller_names, make_controller
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.model.sdf import default_sdf_path, write_sdf
+from gsp_drake.simulation.scenarios import load_scenario, scenario_names
+from gsp_drake.study import cases, fk_report, fk_study, plots, tables
+from gsp_drake.study.paper import CASES
+
+
+class RunDivergedError(Exception):
+    """A simulated run that diverged: a result, reported in one line with exit status 1."""
+
+
+def _fk_benchmark(args):
+    files.writable_folder(args.out)
+    print(f"Case 4: forward kinematics over {args.points} random workspace poses")
+    study = fk_study.run_study(points=args.points, seed=args.seed,
+                               scipy_points=args.scipy_points)
+    out = fk_report.write_outputs(study, args.out)
+    print(fk_report.format_table(study))
+    print(f"wrote {out / 'fk_study.json'}, {out / 'fk_study.png'}, {out / 'fk_study.txt'}")
+
+
+def _simulate(args):
+    scenario = load_scenario(args.scenario)
+    controller = make_controller(args.controller)
+    out = files.writable_folder(args.out)
+    print(f"simulating {scenario.name} with {args.controller} ({scenario.duration} s) ...")
+    metrics, signals = cases.run_case(scenario, controller)
+    name = f"{scenario.name}_{args.controller}"
+    cases.save_run(out, name, metrics, signals)
+    if metrics["status"] != "ok":
+        raise RunDivergedError(f"the run diverged at t = {metrics['diverged_at_s']:.4f} s "
+                          f"({metrics['signal']}): {metrics['message']}; wrote "
+                          f"{out / (name + '.json')} (status, no metrics) and the signals up "
+                          "to then")
+    plots.plot_run(signals, out / f"{name}.png", f"{scenario.name}: {args.controller}")
+    print(json.dumps(metrics, indent=1))
+    print(f"wrote {out / (name + '.json')}, {out / (name + '.npz')}, {out / (name + '.png')}")
+
+
+def _reproduce(args):
+    out = files.writable_folder(args.out)
+    start = time.perf_counter()
+    metrics, signals = {}, {}
+    done, written = [], []
+    try:
+        _reproduce_runs(metrics, signals, done, start)
+        files.write_json(out / "metrics.json", metrics)
+        written.append("metrics.json")
+        tables.write_tables(metrics, out)
+        written.append("tables.md/csv")
+        plots.write_figures(signals, out)
+        written.append("fig05..fig14")
+        print(f"[{time.perf_counter() - start:6.1f} s] Case 4: forward kinematics "
+              f"({args.fk_points} points) ...", flush=True)
+        fk = fk_study.run_study(points=args.fk_points, scipy_points=min(args.fk_points, 500),
+                                log=lambda *_: None)
+        fk_report.write_outputs(fk, out)
+    except KeyboardInterrupt:
+        total = len(CASES) * len(CONTROLLERS)
+        print(f"gsp-drake: interrupted after {len(done)} of {total} runs"
+              f"{' (' + ', '.join(done) + ')' if done else ''}; written to {out}: "
+              f"{', '.join(written) or 'nothing'} (each file whole)", file=sys.stderr)
+        raise SystemExit(130) from None
+    print(fk_report.format_table(fk))
+    print(f"[{time.perf_counter() - start:6.1f} s] wrote {out}/metrics.json, tables.md, "
+          "tables.csv, fig05..fig14 PNGs, fk_study.*")
+
+
+def _reproduce_runs(metrics, signals, done, start):
+    for case in CASES:
+        metrics[case], signals[case] = {}, {}
+        for name in CONTROLLERS:
+            m, s = cases.run_case(case, name)
+            if m["status"] != "ok":
+                raise RunDivergedError(f"{case} with {name} diverged: {m['message']}")
+            metrics[case][name], signals[case][name] = m, s
+            done.append(f"{case}/{name}")
+            print(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} "
+                  f"avg error {np.mean(m['average_tracking_error_m']):.2e} m, effort "
+                  f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s",
+                  flush=True)
+
+
+def _generate_model(args):
+    geometry = GspGeometry.from_yaml(args.geometry) if args.geometry else GspGeometry.default()
+    out = Path(args.out) if args.out else default_sdf_path()
+    files.writable_folder(out.parent, "--out's folder")
+    write_sdf(geometry, out)
+    print(f"wrote {out}")
+
+
+def _positive_int(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its refusals in one line (no usage block): ``gsp-drake: error: ...``."""
+
+    def error(self, message):
+        self.exit(2, f"gsp-drake: error: {self.prog.split()[-1]}: {message}\n")
+
+
+def build_parser():
+    parser = _Parser(prog="gsp-drake", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    fk = sub.add_parser("fk-benchmark", help="Case 4: the forward-kinematics study")
+    fk.add_argument("--points", type=_positive_int, default=2000)
+    fk.add_argument("--scipy-points", type=_positive_int, default=None,
+                    help="how many of the points to also solve with scipy (default: all)")
+    fk.add_argument("--seed", type=int, default=1)
+    fk.add_argument("--out", default="results")
+    fk.set_defaults(run=_fk_benchmark)
+    sim = sub.add_parser("simulate", help="run one scenario with one controller")
+    sim.add_argument("--scenario", required=True,
+                     help=f"{' | '.join(scenario_names())} | a scenario YAML file")
+    sim.add_argument("--controller", required=True, choices=controller_names())
+    sim.add_argument("--out", default="results")
+    sim.set_defaults(run=_simulate)
+    rep = sub.add_parser("reproduce", help="Cases 1-3 with all five controllers, and Case 4")
+    rep.add_argument("--out", default="results")
+    rep.add_argument("--fk-points", type=_positive_int, default=2000)
+    rep.set_defaults(run=_reproduce)
+    gen = sub.add_parser("generate-model", help="write the SDF model generated from a geometry")
+    gen.add_argument("--geometry", help="geometry YAML (default: models/gsp_table1.yaml)")
+    gen.add_argument("--out", help="SDF path (default: models/gough_stewart.sdf)")
+    gen.set_defaults(run=_generate_model)
+    return parser
+
+
+def main(argv=None):
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as stop:  # argparse's refusal (status 2) or --help (0)
+        return stop.code
+    try:
+        args.run(args)
+    except ValueError as error:  # a user's mistake, refused before running
+        print(f"gsp-drake: error: {error}", file=sys.stderr)
+        return 2
+    except RunDivergedError as diverged:
+        print(f"gsp-drake: {diverged}", file=sys.stderr)
+        return 1
+    except SystemExit as stop:
+        return stop.code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""Adaptive PID (the paper's APID comparison, Sec. 4; the paper gives no adaptation law, this is
+the gradient (MIT) rule)."""
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import BasicVector
+
+from gsp_drake.control.base import (
+    ControllerParameters,
+    LegController,
+    check_nonnegative,
+    check_positive,
+)
+
+
+@dataclasses.dataclass
+class AdaptivePidParameters(ControllerParameters):
+    """Initial gains kp, ki, kd and the adaptation rates γ_p, γ_i, γ_d."""
+
+    kp: float = 500.0
+    ki: float = 1.0
+    kd: float = 20.0
+    gamma_p: float = 1000.0
+    gamma_i: float = 1000.0
+    gamma_d: float = 500.0
+
+    def validate(self):
+        check_nonnegative(**dataclasses.asdict(self))
+
+
+class AdaptivePidController(LegController):
+    """PID on e1 with gains adapted by the gradient (MIT) rule, per leg:
+
+        K̇_p = γ_p e1²,  K̇_i = γ_i e1 ∫e1,  K̇_d = γ_d e1 e2,  f = -(K_p e1 + K_i ∫e1 + K_d e2).
+
+    The integral and the gains are discrete state (24 = 4 x 6: ∫e1, K_p, K_i, K_d), set from
+    the Context's initial gains at initialization and updated every ``period`` s by forward
+    Euler; ``period=None`` takes the closed loop's time step. (In the closed loop the discrete
+    plant advances its state in an unrestricted update, which Drake runs before the discrete
+    updates of the same time, so the update at t_n integrates e1 of t_(n+1).)
+    """
+
+    uses_model = False
+
+    def __init__(self, parameters=None, period=None):
+        super().__init__(parameters or AdaptivePidParameters())
+        if period is not None:
+            check_positive(period=period)
+        self.period = None
+        p = self.parameters
+        self._state = self.DeclareDiscreteState(BasicVector(self._initial_state(
+            np.array([p.kp, p.ki, p.kd]))))
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        if period is not None:
+            self._declare_update(float(period))
+
+    def bind_time_step(self, time_step):
+        if self.period is None:
+            self._declare_update(float(time_step))
+
+    def _declare_update(self, period):
+        self.period = period
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    @staticmethod
+    def _initial_state(gains):
+        return np.concatenate([np.zeros(6), np.repeat(gains, 6)])
+
+    def _initialize(self, context, discrete_state):
+        gains = self.parameter_vector(context)[:3]
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self._initial_state(gains))
+
+    def forces(self, context, e1, e2):
+        x = context.get_discrete_state(self._state).get_value()
+        integral, kp, ki, kd = x[:6], x[6:12], x[12:18], x[18:]
+        return -(kp * e1 + ki * integral + kd * e2)
+
+    def _update(self, context, discrete_state):
+        e1, e2 = self.errors(context)
+        gamma_p, gamma_i, gamma_d = self.parameter_vector(context)[3:]
+        h = self.period
+        x = context.get_discrete_state(self._state).get_value()
+        integral = x[:6]
+        new = x.copy()
+        new[:6] = integral + h * e1
+        new[6:12] += h * gamma_p * e1 * e1
+        new[12:18] += h * gamma_i * e1 * integral
+        new[18:] += h * gamma_d * e1 * e2
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new)

@@ -1,0 +1,25 @@
+"""Kinematics of the platform: poses and inverse kinematics, the leg Jacobian, forward
+kinematics (dual-quaternion Levenberg-Marquardt from a learned guess), the workspace and the
+desired pose trajectories. Depends only on ``gsp_drake.geometry``."""
+
+from gsp_drake.kinematics.forward import (
+    FkResult,
+    ForwardKinematics,
+    LevenbergMarquardt,
+    fk_quadratic_forms,
+    validate_leg_lengths,
+)
+from gsp_drake.kinematics.poses import (
+    dual_quaternion,
+    inverse_kinematics,
+    leg_jacobian,
+    leg_vectors,
+    pose_from_dual_quaternion,
+    rpy_quaternion,
+)
+from gsp_drake.kinematics.workspace import Workspace, sample_poses
+
+__all__ = ["FkResult", "ForwardKinematics", "LevenbergMarquardt", "Workspace",
+           "dual_quaternion", "fk_quadratic_forms", "inverse_kinematics", "leg_jacobian",
+           "leg_vectors", "pose_from_dual_quaternion", "rpy_quaternion", "sample_poses",
+           "validate_leg_lengths"]

@@ -1,0 +1,253 @@
+"""The platform in Drake: a discrete (SAP) MultibodyPlant loaded from the SDF of a
+``GspGeometry`` (``gsp_drake.model.sdf``), typed handles to its bodies and joints, assembly
+into a closed state, and what the plant says about its legs.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from numba import njit
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import (
+    JacobianWrtVariable,
+    ModelInstanceIndex,
+    PrismaticJoint,
+    RigidBody,
+    UniversalJoint,
+)
+from pydrake.systems.framework import DiagramBuilder
+
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.kinematics.poses import leg_vectors
+from gsp_drake.model.sdf import default_sdf_path, leg_frame_rotations, make_sdf
+
+__all__ = ["TIME_STEP", "GspPlant", "add_gsp", "loop_closure_gaps_from_positions",
+           "make_plant"]
+
+TIME_STEP = 1e-3
+
+
+@njit(cache=True)
+def loop_closure_gaps_from_positions(q, R_BL, base_points, platform_points, r_home,
+                                     universal_q, prismatic_q, platform_q):
+    """|p_WBi(leg) - p_WBi(platform)| (6,) from the plant's positions q, compiled: the ball
+    centre on leg i is A_i + R_BL_i Rx(θ1) Ry(θ2) e_z (r_home_i + q_prismatic_i), on the platform
+    p_WPo + R_WP p_PoBi_P. ``GspPlant.loop_closure_gaps`` is the same from the plant's body poses
+    (the reference the tests compare with)."""
+    qw, qx, qy, qz = (q[platform_q[0]], q[platform_q[1]], q[platform_q[2]], q[platform_q[3]])
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+    R = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+                  [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+                  [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])
+    p = np.array([q[platform_q[4]], q[platform_q[5]], q[platform_q[6]]])
+    gaps = np.empty(6)
+    for i in range(6):
+        t1, t2 = q[universal_q[i, 0]], q[universal_q[i, 1]]
+        r = r_home[i] + q[prismatic_q[i]]
+        # Rx(θ1) Ry(θ2) e_z = (sin θ2, -sin θ1 cos θ2, cos θ1 cos θ2)
+        u_L = np.array([math.sin(t2), -math.sin(t1) * math.cos(t2), math.cos(t1) * math.cos(t2)])
+        on_leg = base_points[i] + r * (R_BL[i] @ u_L)
+        on_platform = p + R @ platform_points[i]
+        d = on_leg - on_platform
+        gaps[i] = math.sqrt(d @ d)
+    return gaps
+
+
+@dataclasses.dataclass
+class GspPlant:
+    """Handles into a finalized plant holding one platform model, and the index arrays that
+    map the model's coordinates: the platform's 7 positions (quaternion w-x-y-z, then p_WPo),
+    each universal joint's 2 and each prismatic joint's 1."""
+
+    geometry: GspGeometry
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    model_instance: ModelInstanceIndex
+    platform: RigidBody
+    lower: list[RigidBody]
+    upper: list[RigidBody]
+    universal: list[UniversalJoint]
+    prismatic: list[PrismaticJoint]
+    R_BL: np.ndarray = dataclasses.field(init=False)
+    universal_position_indices: np.ndarray = dataclasses.field(init=False)
+    universal_velocity_indices: np.ndarray = dataclasses.field(init=False)
+    platform_position_indices: np.ndarray = dataclasses.field(init=False)
+
+    def __post_init__(self):
+        self.R_BL = leg_frame_rotations(self.geometry)  # = the universal joints' base frames
+        self.universal_position_indices = np.array(
+            [[j.position_start(), j.position_start() + 1] for j in self.universal])
+        self.universal_velocity_indices = np.array(
+            [[j.velocity_start(), j.velocity_start() + 1] for j in self.universal])
+        start = self.platform.floating_positions_start()
+        self.platform_position_indices = np.arange(start, start + 7)
+
+    @property
+    def home_leg_lengths(self):
+        return self.geometry.home_leg_lengths
+
+    def prismatic_position_indices(self):
+        return np.array([j.position_start() for j in self.prismatic])
+
+    def prismatic_velocity_indices(self):
+        return np.array([j.velocity_start() for j in self.prismatic])
+
+    def leg_lengths(self, context):
+        """r_i = r_home_i + q_prismatic_i, from the plant's state."""
+        q = self.plant.GetPositions(context)
+        return self.home_leg_lengths + q[self.prismatic_position_indices()]
+
+    def leg_velocities(self, context):
+        return self.plant.GetVelocities(context)[self.prismatic_velocity_indices()]
+
+    def platform_pose(self, context):
+        """(p_WPo_W, quaternion of R_WP) from the plant."""
+        X_WP = self.plant.EvalBodyPoseInWorld(context, self.platform)
+        q = X_WP.rotation().ToQuaternion().wxyz()
+        return X_WP.translation().copy(), q * (1.0 if q[0] >= 0 else -1.0)
+
+    def ball_points(self, context):
+        """p_WBi (6, 3) as carried by the legs (upper_i origins) and by the platform."""
+        return self.ball_points_from_poses(
+            {int(b.index()): self.plant.EvalBodyPoseInWorld(context, b)
+             for b in (self.platform, *self.upper)})
+
+    def ball_points_from_poses(self, X_WB):
+        """``ball_points`` from body poses indexed by body index (e.g. the plant's body-poses
+        output port)."""
+        X_WP = X_WB[int(self.platform.index())]
+        on_legs = np.array([X_WB[int(b.index())].translation() for b in self.upper])
+        on_platform = self.geometry.platform_points @ X_WP.rotation().matrix().T + \
+            X_WP.translation()
+        return on_legs, on_platform
+
+    def loop_closure_gaps(self, context, X_WB=None):
+        """|p_WBi(leg) - p_WBi(platform)| (6,), m; from ``X_WB`` (body poses by index) if given."""
+        on_legs, on_platform = (self.ball_points(context) if X_WB is None else
+                                self.ball_points_from_poses(X_WB))
+        return np.linalg.norm(on_legs - on_platform, axis=1)
+
+    def assemble(self, context, position, quaternion):
+        """Sets every coordinate so that the chain is exactly closed at the platform pose, at
+        rest. Raises ValueError if a leg would leave its stroke."""
+        r = self.set_pose(context, position, quaternion)
+        low, high = self.geometry.stroke_limits
+        if np.any(r < low) or np.any(r > high):
+            raise ValueError(f"the pose needs leg lengths {np.round(r, 4)} m, outside the stroke "
+                             f"{self.geometry.stroke_limits} m")
+        self.plant.SetVelocities(context, np.zeros(self.plant.num_velocities()))
+
+    def set_pose(self, context, position, quaternion):
+        """Sets the joint positions of the closed chain at the platform pose (velocities are
+        left alone); returns the leg lengths."""
+        legs = leg_vectors(self.geometry, position, quaternion)
+        r = np.linalg.norm(legs, axis=1)
+        u_L = np.einsum("kji,kj->ki", self.R_BL, legs / r[:, None])
+        # Universal joint: R_FM = Rx(θ1) Ry(θ2), so the leg axis z_M in F is
+        # (sin θ2, -sin θ1 cos θ2, cos θ1 cos θ2).
+        theta2 = np.arcsin(np.clip(u_L[:, 0], -1.0, 1.0))
+        theta1 = np.arctan2(-u_L[:, 1], u_L[:, 2])
+        q = self.plant.GetPositions(context)
+        q[self.universal_position_indices[:, 0]] = theta1
+        q[self.universal_position_indices[:, 1]] = theta2
+        q[self.prismatic_position_indices()] = r - self.home_leg_lengths
+        q[self.platform_position_indices] = np.concatenate([np.asarray(quaternion, float),
+                                                            np.asarray(position, float)])
+        self.plant.SetPositions(context, q)
+        return r
+
+    def set_default_pose(self, position, quaternion):
+        """Makes the closed chain at the pose, at rest, the plant's default state, so that every
+        new Context starts assembled. Raises ValueError if a leg would leave its stroke."""
+        context = self.plant.CreateDefaultContext()
+        self.assemble(context, position, quaternion)
+        self.plant.SetDefaultPositions(self.plant.GetPositions(context))
+
+    def loop_closure_gaps_from_positions(self, q):
+        """``loop_closure_gaps`` from the plant's positions q alone, compiled (for the loop)."""
+        return loop_closure_gaps_from_positions(q, *self.gap_kernel_arguments())
+
+    def gap_kernel_arguments(self):
+        """The fixed arguments of the compiled loop-gap kernel after q (computed once by a
+        caller in the loop)."""
+        return (self.R_BL, self.geometry.base_points, self.geometry.platform_points,
+                self.home_leg_lengths, self.universal_position_indices,
+                self.prismatic_position_indices(), self.platform_position_indices)
+
+    def constraint_jacobian(self, context):
+        """J_c (18, nv): the rate of the six loop-closure gaps p_WBi(leg) - p_WBi(platform)."""
+        plant, world = self.plant, self.plant.world_frame()
+        rows = []
+        for i in range(6):
+            J_leg = plant.CalcJacobianTranslationalVelocity(
+                context, JacobianWrtVariable.kV, self.upper[i].body_frame(), np.zeros(3),
+                world, world)
+            J_plat = plant.CalcJacobianTranslationalVelocity(
+                context, JacobianWrtVariable.kV, self.platform.body_frame(),
+                self.geometry.platform_points[i], world, world)
+            rows.append(J_leg - J_plat)
+        return np.vstack(rows)
+
+    def leg_velocity_basis(self, context):
+        """S (nv, 6): every closed-chain velocity is v = S r_dot (J_c S = 0, P S = I)."""
+        nv = self.plant.num_velocities()
+        P = np.zeros((6, nv))
+        P[np.arange(6), self.prismatic_velocity_indices()] = 1.0
+        A = np.vstack([self.constraint_jacobian(context), P])
+        rhs = np.zeros((nv, 6))
+        rhs[-6:] = np.eye(6)
+        return np.linalg.solve(A, rhs)
+
+    def static_equilibrium_forces(self, context):
+        """Leg forces f (6,) that hold the platform still at the context's pose under gravity:
+        C(r) = -S' tau_g (positive force extends the leg)."""
+        S = self.leg_velocity_basis(context)
+        return -S.T @ self.plant.CalcGravityGeneralizedForces(context)
+
+
+def add_gsp(builder, geometry=None, time_step=TIME_STEP, sdf_path=None):
+    """Adds a discrete (SAP) MultibodyPlant + SceneGraph holding the platform to ``builder``.
+
+    The default geometry loads the shipped models/gough_stewart.sdf; any other geometry loads
+    the SDF generated from it (``sdf_path`` to load a given file instead). Returns a
+    ``GspPlant``.
+    """
+    geometry = geometry or GspGeometry.default()
+    if not (np.isfinite(time_step) and time_step > 0):
+        raise ValueError(f"time_step must be positive: the ball constraints need a discrete "
+                         f"plant, got {time_step}")
+    config = MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation="sap")
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    parser = Parser(plant)
+    if sdf_path is None and geometry == GspGeometry.default():
+        sdf_path = default_sdf_path()
+    if sdf_path is not None:
+        (instance,) = parser.AddModels(str(sdf_path))
+    else:
+        (instance,) = parser.AddModelsFromString(make_sdf(geometry), "sdf")
+    plant.Finalize()
+    handle = GspPlant(
+        geometry=geometry, plant=plant, scene_graph=scene_graph, model_instance=instance,
+        platform=plant.GetBodyByName("platform", instance),
+        lower=[plant.GetBodyByName(f"lower_{k}", instance) for k in range(1, 7)],
+        upper=[plant.GetBodyByName(f"upper_{k}", instance) for k in range(1, 7)],
+        universal=[plant.GetJointByName(f"universal_{k}", instance) for k in range(1, 7)],
+        prismatic=[plant.GetJointByName(f"prismatic_{k}", instance) for k in range(1, 7)],
+    )
+    actuated = [plant.get_joint_actuator(a).joint().name()
+                for a in plant.GetJointActuatorIndices(instance)]
+    if actuated != [f"prismatic_{k}" for k in range(1, 7)]:
+        raise ValueError(f"the model's actuators must be prismatic_1..6 in order, got {actuated}")
+    if plant.num_constraints() != 6:
+        raise ValueError(f"the model must hold 6 ball constraints, got {plant.num_constraints()}")
+    return handle
+
+
+def make_plant(geometry=None, time_step=TIME_STEP):
+    """A stand-alone (builder, GspPlant) pair, for analysis and tests."""
+    builder = DiagramBuilder()
+    return builder, add_gsp(builder, geometry, time_step)

@@ -1,0 +1,83 @@
+"""The FK estimator of the closed loop: measured leg lengths -> platform pose."""
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from gsp_drake.errors import DivergenceError
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.kinematics.forward import ForwardKinematics
+from gsp_drake.kinematics.poses import dual_quaternion
+
+FK_MODES = ("svr", "warm")
+
+
+class FkEstimator(LeafSystem):
+    """Measured leg lengths -> estimated platform pose, by ``ForwardKinematics`` (paper
+    Sec. 3.1), as a discrete-time system: every ``period`` (and at initialization) it solves FK
+    for the leg lengths at its input and holds the solution as state, which its outputs are
+    (Drake state output ports: no Python when they are read).
+
+    In the closed loop the discrete plant advances its state before the discrete updates of the
+    same time, so the update at t_n reads the leg lengths of t_(n+1): the estimate held at t_k
+    is the pose of the leg lengths measured at t_k, with no delay (a test checks it on every
+    logged step).
+
+    ``mode="svr"`` is the paper's (a fresh SVR guess every step); ``mode="warm"`` starts from
+    the held solution and falls back to the SVR guess when that does not converge. Every
+    estimate is the converged solution (residual <= 1e-10 m), so the guess changes how fast,
+    never what, it estimates. ``pose_estimate`` is (p, quaternion w-x-y-z); ``fk_status`` is
+    (converged, iterations, residual, used_fallback). A solve that does not converge raises
+    RuntimeError naming the time: no pose is made up.
+
+    .. pydrake_system::
+
+        name: FkEstimator
+        input_ports:
+        - leg_lengths
+        output_ports:
+        - pose_estimate
+        - fk_status
+    """
+
+    def __init__(self, geometry: GspGeometry, period: float, mode: str = "warm",
+                 initializer: str = "svr"):
+        super().__init__()
+        if mode not in FK_MODES:
+            raise ValueError(f"FK estimator mode must be one of {FK_MODES}, got {mode!r}")
+        self.mode = mode
+        self.fk = ForwardKinematics(geometry, initializer)
+        self.leg_lengths_input = self.DeclareVectorInputPort("leg_lengths", 6)
+        home = np.concatenate([geometry.home_position, geometry.home_quaternion])
+        self._pose = self.DeclareDiscreteState(BasicVector(home))
+        self._status = self.DeclareDiscreteState(BasicVector([0.0, 0.0, 0.0, 0.0]))
+        self._guess = self.DeclareDiscreteState(BasicVector(
+            dual_quaternion(geometry.home_position, geometry.home_quaternion)))
+        self.pose_estimate_output = self.DeclareStateOutputPort("pose_estimate", self._pose)
+        self.fk_status_output = self.DeclareStateOutputPort("fk_status", self._status)
+        self.DeclareInitializationDiscreteUpdateEvent(self._cold_start)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _cold_start(self, context, discrete_state):
+        self._store(context, discrete_state, warm=False)
+
+    def _update(self, context, discrete_state):
+        self._store(context, discrete_state, warm=self.mode == "warm")
+
+    def _store(self, context, discrete_state, warm):
+        r = self.leg_lengths_input.Eval(context)
+        pose = discrete_state.get_mutable_vector(self._pose).get_mutable_value()
+        status = discrete_state.get_mutable_vector(self._status).get_mutable_value()
+        rho = discrete_state.get_mutable_vector(self._guess).get_mutable_value()
+        lm = self.fk.lm
+        status[3] = 0.0
+        if warm and lm.solve_into(r, context.get_discrete_state(self._guess).get_value(),
+                                  pose, status, rho):
+            return
+        status[3] = 1.0 if warm else 0.0
+        if np.all(np.isfinite(r)) and np.all(r > 0) and \
+                lm.solve_into(r, self.fk.initializer.guess(r), pose, status, rho):
+            return
+        raise DivergenceError(
+            f"FK estimator: no pose for the measured leg lengths {np.round(r, 6)} m at "
+            f"t = {context.get_time():.4f} s (residual {status[2]:.3g} m)",
+            context.get_time(), "pose_estimate")

@@ -1,0 +1,262 @@
+"""Scenario configs (the paper's Cases 1-3, Sec. 4) as typed dataclasses loaded from YAML with
+``pydrake.common.yaml.yaml_load_typed``. The shipped files live in
+gsp_drake/simulation/scenarios/."""
+
+import dataclasses
+import types
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+from gsp_drake.errors import one_line
+from gsp_drake.kinematics.trajectories import TrajectoryConfig
+from gsp_drake.resources import scenario_dir
+
+
+@dataclasses.dataclass
+class DisturbanceConfig:
+    """External force (N) and torque (N m) on the platform, world frame, at its origin;
+    optionally switching to ``step_force``/``step_torque`` at ``step_time`` (s)."""
+
+    force: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    torque: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    step_time: float | None = None
+    step_force: list[float] | None = None
+    step_torque: list[float] | None = None
+
+
+@dataclasses.dataclass
+class UncertaintyConfig:
+    """How the simulated plant differs from the controllers' nominal model: every body's
+    mass and rotational inertia (platform and leg sections) is ``mass_scale`` times nominal."""
+
+    mass_scale: float = 1.2
+
+
+@dataclasses.dataclass
+class FaultsConfig:
+    """Sensor and actuator faults of a run (all off by default). Legs are numbered 1-6.
+
+    - ``sensor_noise_std`` (m): Gaussian noise on each measured leg length, a new sample every
+      step, seeded by ``sensor_noise_seed`` (the same seed gives the same run);
+    - ``sensor_resolution`` (m): encoder quantization, r_measured = resolution · round(r /
+      resolution);
+    - ``sensor_delay_steps``: the controller and the estimator see the leg lengths and
+      velocities of that many steps earlier;
+    - ``stuck_leg`` from ``stuck_time`` (s): that leg's sensor keeps reporting the length it
+      measured then; ``dropped_leg`` from ``dropped_time``: it reports NaN (no value). With no
+      measured value the FK estimator has no pose and a controller no force: the run stops as
+      diverged, naming the time and the signal; nothing downstream makes a value up;
+    - ``force_saturation`` (N): every leg force is clipped to ± that (an amplifier limit below
+      the plant's own effort limit);
+    - ``failed_leg`` from ``failed_time`` (s): that leg's force is zero from then on.
+
+    The faults act on the leg-length channel; leg velocities come from the plant (a separate
+    velocity sensor), delayed by ``sensor_delay_steps`` like the lengths. With any sensor fault
+    the measurement stream is a discrete-time system (``LegSensorFaults``) that the controller
+    reads at the step it was made, and the FK estimator (itself discrete-time) one step later:
+    the model then lags the measurement by one step (1 ms).
+    """
+
+    sensor_noise_std: float = 0.0
+    sensor_noise_seed: int = 0
+    sensor_resolution: float = 0.0
+    sensor_delay_steps: int = 0
+    stuck_leg: int | None = None
+    stuck_time: float | None = None
+    dropped_leg: int | None = None
+    dropped_time: float | None = None
+    force_saturation: float | None = None
+    failed_leg: int | None = None
+    failed_time: float | None = None
+
+    def any(self):
+        return self != FaultsConfig()
+
+    def sensor_faults(self):
+        return bool(self.sensor_resolution or self.stuck_leg or self.dropped_leg)
+
+
+# Limits a scenario must respect, with the reason the message gives.
+MAX_TIME_STEP = 0.01  # s: beyond ~10 ms the compliant ball constraints open (1.1 mm at 20 ms)
+MAX_LOG_BYTES = 2 * 1024 ** 3  # what one run's logs may take in memory
+LOG_BYTES_PER_STEP = 8 * 160  # the logged and derived signals of one step (~160 numbers)
+MAX_MASS_SCALE = 10.0
+
+
+def _bytes(n):
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+
+
+@dataclasses.dataclass
+class ScenarioConfig:
+    description: str = ""
+    duration: float = 2.0
+    time_step: float = 1e-3
+    fk_mode: str = "warm"
+    trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
+    disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
+    uncertainty: UncertaintyConfig = dataclasses.field(default_factory=UncertaintyConfig)
+    faults: FaultsConfig = dataclasses.field(default_factory=FaultsConfig)
+    name: str = ""
+
+    def validate(self):
+        """Raises ValueError naming the field and its value for anything a run cannot use."""
+        def bad(field, value, why):
+            raise ValueError(f"scenario {self.name}: {field} = {value!r}: {why}")
+
+        def number(field, value, low=-np.inf, high=np.inf, low_open=False):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not np.isfinite(value):
+                bad(field, value, "must be a finite number")
+            if value < low or (low_open and value == low) or value > high:
+                if high == np.inf:
+                    bad(field, value, f"must be {'>' if low_open else '>='} {low:g}")
+                bad(field, value, f"must be in {'(' if low_open else '['}{low:g}, {high:g}]")
+
+        number("duration", self.duration, 0.0, low_open=True)
+        number("time_step", self.time_step, 0.0, MAX_TIME_STEP, low_open=True)
+        steps = self.duration / self.time_step
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            bad("duration", self.duration,
+                f"must be a whole number of time steps ({self.time_step:g} s)")
+        if steps * LOG_BYTES_PER_STEP > MAX_LOG_BYTES:
+            bad("duration", self.duration,
+                f"{steps:.3g} steps of {self.time_step:g} s would log "
+                f"{_bytes(steps * LOG_BYTES_PER_STEP)}, more than the "
+                f"{_bytes(MAX_LOG_BYTES)} a run may use")
+        if self.fk_mode not in ("svr", "warm"):
+            bad("fk_mode", self.fk_mode, "must be 'svr' or 'warm'")
+        number("uncertainty.mass_scale", self.uncertainty.mass_scale, 0.0, MAX_MASS_SCALE,
+               low_open=True)
+        d = self.disturbance
+        for field in ("force", "torque", "step_force", "step_torque"):
+            value = getattr(d, field)
+            if value is None:
+                continue
+            if len(value) != 3 or not all(isinstance(v, (int, float)) and np.isfinite(v)
+                                          for v in value):
+                bad(f"disturbance.{field}", value, "must be 3 finite numbers")
+        if d.step_time is not None:
+            number("disturbance.step_time", d.step_time, 0.0, self.duration)
+            if d.step_force is None or d.step_torque is None:
+                bad("disturbance.step_time", d.step_time, "needs step_force and step_torque")
+        f = self.faults
+        number("faults.sensor_noise_std", f.sensor_noise_std, 0.0, 0.1)
+        number("faults.sensor_resolution", f.sensor_resolution, 0.0, 0.1)
+        if not isinstance(f.sensor_noise_seed, int) or f.sensor_noise_seed < 0:
+            bad("faults.sensor_noise_seed", f.sensor_noise_seed, "must be an integer >= 0")
+        if not isinstance(f.sensor_delay_steps, int) or not 0 <= f.sensor_delay_steps <= 1000:
+            bad("faults.sensor_delay_steps", f.sensor_delay_steps,
+                "must be an integer in [0, 1000]")
+        for leg_field, time_field in (("stuck_leg", "stuck_time"),
+                                      ("dropped_leg", "dropped_time"),
+                                      ("failed_leg", "failed_time")):
+            leg, when = getattr(f, leg_field), getattr(f, time_field)
+            if (leg is None) != (when is None):
+                bad(f"faults.{leg_field}", leg, f"needs faults.{time_field} (and back)")
+            if leg is not None:
+                if isinstance(leg, bool) or leg not in range(1, 7):
+                    bad(f"faults.{leg_field}", leg, "must be a leg number 1-6")
+                number(f"faults.{time_field}", when, 0.0, self.duration)
+        if f.force_saturation is not None:
+            number("faults.force_saturation", f.force_saturation, 0.0, low_open=True)
+        try:
+            self.trajectory.validate()
+        except ValueError as error:
+            raise ValueError(f"scenario {self.name}: {error}") from None
+        return self
+
+
+def _is_number(value):
+    """What drake's loader reads as a float: numbers, and text such as "1e9" (YAML 1.1 reads
+    it as text)."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, (int, float)):
+        return True
+    try:
+        float(value)
+    except (TypeError, ValueError):
+        return False
+    return isinstance(value, str)
+
+
+def _type_problems(raw, schema, prefix=""):
+    """Names the first field of a YAML mapping ``raw`` whose value cannot have the schema's
+    type (pydrake's loader says "could not convert string to float" without the field)."""
+    import typing
+
+    if not isinstance(raw, dict) or not dataclasses.is_dataclass(schema):
+        return None
+    hints = typing.get_type_hints(schema)
+    for key, value in raw.items():
+        kind = hints.get(key)
+        if kind is None:
+            continue  # the loader names unknown fields itself
+        options = [a for a in typing.get_args(kind) if a is not type(None)] \
+            if typing.get_origin(kind) in (typing.Union, types.UnionType) else [kind]
+        if value is None and len(options) < len(typing.get_args(kind) or [0, 0]):
+            continue
+        where = f"{prefix}{key}"
+        for option in options:
+            origin = typing.get_origin(option)
+            if option is float and _is_number(value):
+                break
+            if option is int and isinstance(value, int) and not isinstance(value, bool):
+                break
+            if option is str and isinstance(value, str):
+                break
+            if origin is list and isinstance(value, list):
+                (item,) = typing.get_args(option)
+                for k, element in enumerate(value):
+                    problem = _type_problems(element, item, f"{where}[{k}].") \
+                        if dataclasses.is_dataclass(item) else None
+                    if problem:
+                        return problem
+                    if item is float and not _is_number(element):
+                        return f"{where}[{k}] = {element!r}: must be a number"
+                break
+            if dataclasses.is_dataclass(option) and isinstance(value, dict):
+                problem = _type_problems(value, option, f"{where}.")
+                if problem:
+                    return problem
+                break
+        else:
+            names = {float: "a number", int: "an integer", str: "text"}
+            wanted = " or ".join(names.get(o, getattr(o, "__name__", str(o))) for o in options)
+            return f"{where} = {value!r}: must be {wanted}"
+    return None
+
+
+def scenario_names():
+    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
+
+
+def load_scenario(name_or_path):
+    """A scenario by name (gsp_drake/scenarios/NAME.yaml) or from a YAML path."""
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml"):
+        if name_or_path not in scenario_names():
+            raise ValueError(f"unknown scenario {name_or_path!r}: choose one of "
+                             f"{scenario_names()} or give a YAML file")
+        path = scenario_dir() / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise ValueError(f"no scenario file {path}")
+    try:
+        problem = _type_problems(yaml.safe_load(path.read_text()), ScenarioConfig)
+        if problem:
+            raise ValueError(problem)
+        config = yaml_load_typed(schema=ScenarioConfig, filename=str(path))
+    except (RuntimeError, TypeError, ValueError, yaml.YAMLError, OSError) as error:
+        raise ValueError(f"malformed scenario file {path}: {one_line(error)}") from None
+    config.name = config.name or path.stem
+    try:
+        return config.validate()
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
