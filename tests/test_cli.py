@@ -159,3 +159,12 @@ def test_files_are_whole_or_absent(tmp_path, monkeypatch):
     with pytest.raises(ValueError):  # NaN is refused, not written as invalid JSON
         files.write_json(target, {"a": float("nan")})
     assert json.loads(target.read_text()) == {"a": 1}
+
+
+def test_a_run_shorter_than_the_plots_smoothing_window(tmp_path):
+    """Found by the fuzz test: a 10 ms run (11 samples, under the 20 ms moving average)."""
+    scenario = tmp_path / "blink.yaml"
+    scenario.write_text("duration: 0.01\n")
+    assert main(["simulate", "--scenario", str(scenario), "--controller", "pd",
+                 "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "blink_pd.png").exists()

@@ -7,13 +7,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import Meshcat
 
 from gsp_drake import files
 from gsp_drake.control.registry import CONTROLLERS, controller_names, make_controller
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.model.sdf import default_sdf_path, write_sdf
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
-from gsp_drake.study import cases, fk_report, fk_study, plots, tables
+from gsp_drake.study import cases, fk_report, fk_study, plots, replay, tables
 from gsp_drake.study.paper import CASES
 
 
@@ -35,10 +36,20 @@ def _simulate(args):
     scenario = load_scenario(args.scenario)
     controller = make_controller(args.controller)
     out = files.writable_folder(args.out)
+    meshcat, rate = None, args.realtime
+    if args.meshcat:
+        meshcat = Meshcat()
+        rate = 1.0 if rate is None else rate
+        print(f"Meshcat: open {meshcat.web_url()} to watch the run (paced at {rate:g}x real "
+              "time)", flush=True)
     print(f"simulating {scenario.name} with {args.controller} ({scenario.duration} s) ...")
-    metrics, signals = cases.run_case(scenario, controller)
+    run = cases.run_scenario(scenario, controller, meshcat=meshcat, realtime_rate=rate)
+    metrics, signals = cases.run_metrics(run)
     name = f"{scenario.name}_{args.controller}"
     cases.save_run(out, name, metrics, signals)
+    if args.html:
+        replay.write_replay(run, out / "replay.html")
+        print(f"wrote {out / 'replay.html'} (opens offline in a browser)")
     if metrics["status"] != "ok":
         raise RunDivergedError(f"the run diverged at t = {metrics['diverged_at_s']:.4f} s "
                           f"({metrics['signal']}): {metrics['message']}; wrote "
@@ -52,16 +63,20 @@ def _simulate(args):
 def _reproduce(args):
     out = files.writable_folder(args.out)
     start = time.perf_counter()
-    metrics, signals = {}, {}
+    metrics, signals, runs = {}, {}, {}
     done, written = [], []
     try:
-        _reproduce_runs(metrics, signals, done, start)
+        _reproduce_runs(metrics, signals, done, start, runs)
         files.write_json(out / "metrics.json", metrics)
         written.append("metrics.json")
         tables.write_tables(metrics, out)
         written.append("tables.md/csv")
         plots.write_figures(signals, out)
         written.append("fig05..fig14")
+        if args.html:
+            for case in ("complex_trajectory", "disturbance_step"):
+                replay.write_replay(runs[case], out / f"replay_{case}.html")
+                written.append(f"replay_{case}.html")
         print(f"[{time.perf_counter() - start:6.1f} s] Case 4: forward kinematics "
               f"({args.fk_points} points) ...", flush=True)
         fk = fk_study.run_study(points=args.fk_points, scipy_points=min(args.fk_points, 500),
@@ -78,11 +93,15 @@ def _reproduce(args):
           "tables.csv, fig05..fig14 PNGs, fk_study.*")
 
 
-def _reproduce_runs(metrics, signals, done, start):
+def _reproduce_runs(metrics, signals, done, start, runs):
+    """The 15 runs; ``runs`` keeps each case's run of the proposed controller (replays)."""
     for case in CASES:
         metrics[case], signals[case] = {}, {}
         for name in CONTROLLERS:
-            m, s = cases.run_case(case, name)
+            run = cases.run_scenario(case, name)
+            if name == "finite_time_smc":
+                runs[case] = run
+            m, s = cases.run_metrics(run)
             if m["status"] != "ok":
                 raise RunDivergedError(f"{case} with {name} diverged: {m['message']}")
             metrics[case][name], signals[case][name] = m, s
@@ -99,6 +118,16 @@ def _generate_model(args):
     files.writable_folder(out.parent, "--out's folder")
     write_sdf(geometry, out)
     print(f"wrote {out}")
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
 
 
 def _positive_int(text):
@@ -130,10 +159,18 @@ def build_parser():
                      help=f"{' | '.join(scenario_names())} | a scenario YAML file")
     sim.add_argument("--controller", required=True, choices=controller_names())
     sim.add_argument("--out", default="results")
+    sim.add_argument("--html", action="store_true",
+                     help="also write OUT/replay.html, a self-contained Meshcat replay")
+    sim.add_argument("--meshcat", action="store_true",
+                     help="serve Meshcat during the run (prints the URL; paced at real time)")
+    sim.add_argument("--realtime", type=_positive_float, default=None, metavar="RATE",
+                     help="pace the run at RATE x real time")
     sim.set_defaults(run=_simulate)
     rep = sub.add_parser("reproduce", help="Cases 1-3 with all five controllers, and Case 4")
     rep.add_argument("--out", default="results")
     rep.add_argument("--fk-points", type=_positive_int, default=2000)
+    rep.add_argument("--html", action="store_true",
+                     help="also write Meshcat replays of the proposed controller in Cases 2, 3")
     rep.set_defaults(run=_reproduce)
     gen = sub.add_parser("generate-model", help="write the SDF model generated from a geometry")
     gen.add_argument("--geometry", help="geometry YAML (default: models/gsp_table1.yaml)")

@@ -16,6 +16,7 @@ import dataclasses
 import time
 
 import numpy as np
+from pydrake.geometry import Meshcat
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
@@ -34,6 +35,7 @@ from gsp_drake.simulation.estimator import FkEstimator
 from gsp_drake.simulation.faults import FailedLeg, LegSensorFaults
 from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.simulation.sensors import make_leg_sensors
+from gsp_drake.simulation.view import GhostUpdater, add_scene_extras, add_visualizer
 from gsp_drake.simulation.watchdog import LoopClosureWatchdog
 
 LOOP_GAP_LIMIT_M = 1e-3
@@ -98,12 +100,15 @@ def check_within_stroke(desired: DesiredSamples, geometry: GspGeometry,
 
 def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
                       geometry: GspGeometry | None = None,
-                      with_estimator: bool | None = None) -> ClosedLoop:
+                      with_estimator: bool | None = None,
+                      meshcat: Meshcat | None = None) -> ClosedLoop:
     """The Diagram of ``scenario`` with ``controller`` (a registry name or a
     ``LegController``) on the platform ``geometry`` (default Table 1).
 
     The FK estimator and the model are built when the controller's ``uses_model`` says so
-    (``with_estimator=True`` adds them anyway, e.g. to log the estimate under PD).
+    (``with_estimator=True`` adds them anyway, e.g. to log the estimate under PD). With a
+    ``meshcat``, Drake's MeshcatVisualizer shows the run live, with the desired pose as a ghost
+    platform and the FK estimate as a frame (publishes only: the run is the same).
     """
     geometry = geometry or GspGeometry.default()
     if isinstance(controller, str):
@@ -191,6 +196,14 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str,
         logged["fk_status"] = estimator.fk_status_output
     loggers = {key: LogVectorOutput(port, builder, publish_period=h)
                for key, port in logged.items()}
+    if meshcat is not None:
+        add_visualizer(builder, gsp, meshcat)
+        add_scene_extras(meshcat, geometry, with_estimate=estimator is not None)
+        ghost = builder.AddNamedSystem("meshcat_ghost", GhostUpdater(
+            meshcat, with_estimate=estimator is not None))
+        builder.Connect(trajectory.GetOutputPort("desired_pose"), ghost.desired_pose_input)
+        if estimator is not None:
+            builder.Connect(estimator.pose_estimate_output, ghost.pose_estimate_input)
     diagram = builder.Build()
     diagram.set_name(f"gsp_{scenario.name}_{name}")
     return ClosedLoop(diagram=diagram, gsp=gsp, geometry=geometry, controller=controller,
@@ -213,13 +226,19 @@ class Run:
     failure: DivergenceError | None = None
 
 
-def simulate(loop: ClosedLoop, context: Context | None = None) -> Run:
+def simulate(loop: ClosedLoop, context: Context | None = None,
+             realtime_rate: float | None = None) -> Run:
     """Runs the loop's scenario with Drake's Simulator from ``context`` (default: the
     Diagram's default Context: home pose at rest, the scenario's values) and collects the
     logs. A run that diverges (loop gap above 1 mm, non-finite force, no FK pose) stops at that
-    step and comes back with status "diverged"."""
+    step and comes back with status "diverged". ``realtime_rate`` paces it (e.g. 1.0 for a
+    live view); default: as fast as it goes."""
     context = context or loop.diagram.CreateDefaultContext()
     simulator = Simulator(loop.diagram, context)
+    if realtime_rate is not None:
+        if not (np.isfinite(realtime_rate) and realtime_rate > 0):
+            raise ValueError(f"realtime rate must be positive, got {realtime_rate}")
+        simulator.set_target_realtime_rate(realtime_rate)
     start = time.perf_counter()
     failure = None
     try:

@@ -19,9 +19,16 @@ def platform_pose_from_state(gsp, states):
 
 def run_case(scenario, controller):
     """Simulates; returns (metrics dict, signals dict)."""
+    return run_metrics(run_scenario(scenario, controller))
+
+
+def run_scenario(scenario, controller, meshcat=None, realtime_rate=None):
+    """The ``Run`` of ``scenario`` (a name, a path or a ``ScenarioConfig``) with
+    ``controller``; with a ``meshcat``, shown live."""
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
-    return run_metrics(simulate(build_closed_loop(scenario, controller)))
+    return simulate(build_closed_loop(scenario, controller, meshcat=meshcat),
+                    realtime_rate=realtime_rate)
 
 
 def run_metrics(run):
