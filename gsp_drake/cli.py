@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat
+from tqdm import tqdm
 
 from gsp_drake import files
 from gsp_drake.control.registry import CONTROLLERS, controller_names, make_controller
@@ -117,21 +118,29 @@ def _reproduce(args):
 
 def _reproduce_runs(metrics, signals, done, start, runs):
     """The 15 runs; ``runs`` keeps each case's run of the proposed controller (replays)."""
-    for case in CASES:
-        metrics[case], signals[case] = {}, {}
-        for name in CONTROLLERS:
-            run = cases.run_scenario(case, name)
-            if name == "finite_time_smc":
-                runs[case] = run
-            m, s = cases.run_metrics(run)
-            if m["status"] != "ok":
-                raise RunDivergedError(f"{case} with {name} diverged: {m['message']}")
-            metrics[case][name], signals[case][name] = m, s
-            done.append(f"{case}/{name}")
-            print(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} "
-                  f"avg error {np.mean(m['average_tracking_error_m']):.2e} m, effort "
-                  f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s",
-                  flush=True)
+    bar = tqdm(total=len(CASES) * len(CONTROLLERS), desc="reproduce", unit="run",
+               file=sys.stderr, disable=None)
+    with bar:
+        for case in CASES:
+            metrics[case], signals[case] = {}, {}
+            for name in CONTROLLERS:
+                bar.set_postfix_str(f"{case} / {name}")
+                _reproduce_one(case, name, metrics, signals, done, start, runs)
+                bar.update()
+
+
+def _reproduce_one(case, name, metrics, signals, done, start, runs):
+    run = cases.run_scenario(case, name)
+    if name == "finite_time_smc":
+        runs[case] = run
+    m, s = cases.run_metrics(run)
+    if m["status"] != "ok":
+        raise RunDivergedError(f"{case} with {name} diverged: {m['message']}")
+    metrics[case][name], signals[case][name] = m, s
+    done.append(f"{case}/{name}")
+    tqdm.write(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} avg error "
+               f"{np.mean(m['average_tracking_error_m']):.2e} m, effort "
+               f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s")
 
 
 def _generate_model(args):
