@@ -157,3 +157,15 @@ def test_adaptive_pid_updates_at_the_scenarios_time_step():
     e1 = s["leg_lengths"] - s["desired_leg_lengths"]
     np.testing.assert_allclose(state.CopyToVector()[:6], 2e-3 * e1[1:].sum(axis=0),
                                rtol=1e-9, atol=1e-12)
+
+
+def test_a_live_meshcat_view_leaves_the_run_unchanged():
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()
+    scenario = _scenario(duration=0.2)
+    viewed = simulate(build_closed_loop(scenario, "finite_time_smc", meshcat=meshcat))
+    plain = simulate(build_closed_loop(scenario, "finite_time_smc"))
+    np.testing.assert_array_equal(viewed.signals["leg_forces"], plain.signals["leg_forces"])
+    assert meshcat.HasPath("/desired_platform") and meshcat.HasPath("/fk_estimate/x")
+    assert meshcat.HasPath("/drake/visualizer")  # Drake's MeshcatVisualizer drew the plant
