@@ -17,7 +17,7 @@ from gsp_drake.geometry import GspGeometry
 from gsp_drake.model.sdf import default_sdf_path, write_sdf
 from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
-from gsp_drake.study import cases, fk_report, fk_study, plots, replay, tables
+from gsp_drake.study import cases, fk_report, fk_study, plots, replay, sweep, tables
 from gsp_drake.study.paper import CASES
 
 
@@ -143,6 +143,19 @@ def _reproduce_one(case, name, metrics, signals, done, start, runs):
                f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s")
 
 
+def _sweep(args):
+    with refusals():
+        sweep.load_sweep(args.spec)  # every refusal before a worker starts
+        files.writable_folder(args.out)
+    results = sweep.run_sweep(args.spec, args.out, workers=args.workers,
+                              scheduler=args.scheduler)
+    rows = sweep.read_results(results)
+    counts = {status: sum(r["status"] == status for r in rows)
+              for status in ("ok", "diverged", "failed")}
+    print(f"wrote {results} ({len(rows)} runs: {counts['ok']} ok, {counts['diverged']} "
+          f"diverged, {counts['failed']} failed) and the plots beside it")
+
+
 def _generate_model(args):
     with refusals():
         geometry = GspGeometry.from_yaml(args.geometry) if args.geometry else \
@@ -205,6 +218,15 @@ def build_parser():
     rep.add_argument("--html", action="store_true",
                      help="also write Meshcat replays of the proposed controller in Cases 2, 3")
     rep.set_defaults(run=_reproduce)
+    swp = sub.add_parser("sweep", help="a parameter sweep or Monte Carlo study on Dask")
+    swp.add_argument("spec", help="the sweep spec (YAML)")
+    swp.add_argument("--out", required=True)
+    swp.add_argument("--workers", type=_positive_int, default=None,
+                     help="local worker processes (default: one per core)")
+    swp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="an existing Dask scheduler (tcp://HOST:PORT) instead of a local "
+                          "cluster")
+    swp.set_defaults(run=_sweep)
     gen = sub.add_parser("generate-model", help="write the SDF model generated from a geometry")
     gen.add_argument("--geometry", help="geometry YAML (default: models/gsp_table1.yaml)")
     gen.add_argument("--out", help="SDF path (default: models/gough_stewart.sdf)")

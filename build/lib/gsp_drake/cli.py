@@ -1,6 +1,7 @@
 """The ``gsp-drake`` command line."""
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -8,11 +9,13 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat
+from tqdm import tqdm
 
 from gsp_drake import files
 from gsp_drake.control.registry import CONTROLLERS, controller_names, make_controller
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.model.sdf import default_sdf_path, write_sdf
+from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
 from gsp_drake.study import cases, fk_report, fk_study, plots, replay, tables
 from gsp_drake.study.paper import CASES
@@ -22,8 +25,23 @@ class RunDivergedError(Exception):
     """A simulated run that diverged: a result, reported in one line with exit status 1."""
 
 
+class RefusedError(Exception):
+    """A user's input refused before any work: one line, exit status 2."""
+
+
+@contextlib.contextmanager
+def refusals():
+    """Checks of the user's input: a ValueError inside is a refusal. Outside these blocks a
+    ValueError is a bug and gets its traceback."""
+    try:
+        yield
+    except ValueError as error:
+        raise RefusedError(str(error)) from None
+
+
 def _fk_benchmark(args):
-    files.writable_folder(args.out)
+    with refusals():
+        files.writable_folder(args.out)
     print(f"Case 4: forward kinematics over {args.points} random workspace poses")
     study = fk_study.run_study(points=args.points, seed=args.seed,
                                scipy_points=args.scipy_points)
@@ -33,17 +51,21 @@ def _fk_benchmark(args):
 
 
 def _simulate(args):
-    scenario = load_scenario(args.scenario)
-    controller = make_controller(args.controller)
-    out = files.writable_folder(args.out)
     meshcat, rate = None, args.realtime
-    if args.meshcat:
-        meshcat = Meshcat()
-        rate = 1.0 if rate is None else rate
+    with refusals():
+        scenario = load_scenario(args.scenario)
+        controller = make_controller(args.controller)
+        out = files.writable_folder(args.out)
+        if args.meshcat:
+            meshcat = Meshcat()
+            rate = 1.0 if rate is None else rate
+        # Building refuses what only the Diagram can check (a trajectory past the stroke).
+        loop = build_closed_loop(scenario, controller, meshcat=meshcat)
+    if meshcat is not None:
         print(f"Meshcat: open {meshcat.web_url()} to watch the run (paced at {rate:g}x real "
               "time)", flush=True)
     print(f"simulating {scenario.name} with {args.controller} ({scenario.duration} s) ...")
-    run = cases.run_scenario(scenario, controller, meshcat=meshcat, realtime_rate=rate)
+    run = simulate(loop, realtime_rate=rate)
     metrics, signals = cases.run_metrics(run)
     name = f"{scenario.name}_{args.controller}"
     cases.save_run(out, name, metrics, signals)
@@ -61,7 +83,8 @@ def _simulate(args):
 
 
 def _reproduce(args):
-    out = files.writable_folder(args.out)
+    with refusals():
+        out = files.writable_folder(args.out)
     start = time.perf_counter()
     metrics, signals, runs = {}, {}, {}
     done, written = [], []
@@ -95,27 +118,37 @@ def _reproduce(args):
 
 def _reproduce_runs(metrics, signals, done, start, runs):
     """The 15 runs; ``runs`` keeps each case's run of the proposed controller (replays)."""
-    for case in CASES:
-        metrics[case], signals[case] = {}, {}
-        for name in CONTROLLERS:
-            run = cases.run_scenario(case, name)
-            if name == "finite_time_smc":
-                runs[case] = run
-            m, s = cases.run_metrics(run)
-            if m["status"] != "ok":
-                raise RunDivergedError(f"{case} with {name} diverged: {m['message']}")
-            metrics[case][name], signals[case][name] = m, s
-            done.append(f"{case}/{name}")
-            print(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} "
-                  f"avg error {np.mean(m['average_tracking_error_m']):.2e} m, effort "
-                  f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s",
-                  flush=True)
+    bar = tqdm(total=len(CASES) * len(CONTROLLERS), desc="reproduce", unit="run",
+               file=sys.stderr, disable=None)
+    with bar:
+        for case in CASES:
+            metrics[case], signals[case] = {}, {}
+            for name in CONTROLLERS:
+                bar.set_postfix_str(f"{case} / {name}")
+                _reproduce_one(case, name, metrics, signals, done, start, runs)
+                bar.update()
+
+
+def _reproduce_one(case, name, metrics, signals, done, start, runs):
+    run = cases.run_scenario(case, name)
+    if name == "finite_time_smc":
+        runs[case] = run
+    m, s = cases.run_metrics(run)
+    if m["status"] != "ok":
+        raise RunDivergedError(f"{case} with {name} diverged: {m['message']}")
+    metrics[case][name], signals[case][name] = m, s
+    done.append(f"{case}/{name}")
+    tqdm.write(f"[{time.perf_counter() - start:6.1f} s] {case:<19} {name:<20} avg error "
+               f"{np.mean(m['average_tracking_error_m']):.2e} m, effort "
+               f"{np.mean(m['control_effort_N2s']):8.1f} N²s, wall {m['sim_wall_time_s']:.2f} s")
 
 
 def _generate_model(args):
-    geometry = GspGeometry.from_yaml(args.geometry) if args.geometry else GspGeometry.default()
-    out = Path(args.out) if args.out else default_sdf_path()
-    files.writable_folder(out.parent, "--out's folder")
+    with refusals():
+        geometry = GspGeometry.from_yaml(args.geometry) if args.geometry else \
+            GspGeometry.default()
+        out = Path(args.out) if args.out else default_sdf_path()
+        files.writable_folder(out.parent, "--out's folder")
     write_sdf(geometry, out)
     print(f"wrote {out}")
 
@@ -186,7 +219,7 @@ def main(argv=None):
         return stop.code
     try:
         args.run(args)
-    except ValueError as error:  # a user's mistake, refused before running
+    except RefusedError as error:  # a user's mistake, refused before running
         print(f"gsp-drake: error: {error}", file=sys.stderr)
         return 2
     except RunDivergedError as diverged:

@@ -10,11 +10,13 @@ home pose. Trained models are stored as plain arrays in ``.npz`` files (loaded w
 import dataclasses
 import json
 import os
+import sys
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import dual_quaternion, inverse_kinematics
@@ -214,7 +216,8 @@ class SvrInitializer(_LearnedInitializer):
         Ys = (Y - scaling.y_mean) / scaling.y_scale
         models = [SVR(kernel="rbf", gamma=parameters.gamma, C=parameters.C,
                       epsilon=parameters.epsilon, cache_size=500).fit(Xs, Ys[:, k])
-                  for k in range(8)]
+                  for k in tqdm(range(8), desc="training SVR", unit="component",
+                                file=sys.stderr, disable=None)]
         union = np.unique(np.concatenate([m.support_ for m in models]))
         position = {index: row for row, index in enumerate(union)}
         dual = np.zeros((union.size, 8))

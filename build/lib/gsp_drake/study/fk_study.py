@@ -8,9 +8,11 @@ of the peer a user would reach for, ``scipy.optimize.least_squares(method="lm")`
 same guesses. ``gsp_drake.study.fk_report`` writes what it measures.
 """
 
+import sys
 import time
 
 import numpy as np
+from tqdm import tqdm
 
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.forward import ForwardKinematics, fk_quadratic_forms
@@ -82,7 +84,7 @@ def _scipy_solver(geometry):
 
 
 def run_study(points=2000, seed=1, geometry=None, workspace=None, scipy_points=None,
-              log=print):
+              log=print, progress=True):
     """Runs the study; returns a JSON-ready dict (``fk_report.write_outputs`` writes it)."""
     if points < 1:
         raise ValueError(f"points must be >= 1, got {points}")
@@ -97,7 +99,10 @@ def run_study(points=2000, seed=1, geometry=None, workspace=None, scipy_points=N
     solvers = {kind: ForwardKinematics(geometry, load_or_train(kind, geometry, workspace, log))
                for kind in ("svr", "mlp", "home")}
     warm_guesses = warm_start_guesses(p_true, q_true, rng)
+    bar = tqdm(total=4 * points, desc="FK study", unit="solve", file=sys.stderr,
+               disable=None if progress else True)
     for name in ("svr", "mlp", "home", "warm_start"):
+        bar.set_postfix_str(name)
         fk = solvers["svr" if name == "warm_start" else name]
         log(f"  {name}: {points} single solves ...")
         t_guess, t_lm, t_total, iterations = [], [], [], []
@@ -127,6 +132,7 @@ def run_study(points=2000, seed=1, geometry=None, workspace=None, scipy_points=N
             quaternions.append(result.quaternion)
             converged.append(bool(result.converged))
             residual.append(float(result.residual))
+            bar.update()
         positions, quaternions = np.array(positions), np.array(quaternions)
         converged, iterations = np.array(converged), np.array(iterations)
         e_pos, e_rot = _pose_errors(positions, quaternions, p_true, q_true)
@@ -191,6 +197,7 @@ def run_study(points=2000, seed=1, geometry=None, workspace=None, scipy_points=N
             "_samples_us": {"guess": (np.array(t_guess) * 1e6).tolist(),
                             "lm": (np.array(t_lm) * 1e6).tolist()},
         }
+    bar.close()
     svr_info = solvers["svr"].initializer.info
     return {
         "points": points, "seed": seed, "workspace": workspace.__dict__,

@@ -1,4 +1,10 @@
-"""Figures equivalent to the paper's Figs. 5-14, from the signals of the reproduction runs."""
+"""Figures equivalent to the paper's Figs. 5-14, from the signals of the reproduction runs.
+
+Chattering signals (the sliding-mode controllers' forces and velocity errors switch every
+1 ms step) are drawn as a light raw trace under their 20 ms moving average, and the forces of
+different controllers get a panel each: drawn raw on one axis, ±140 N of switching hides the
+other controllers' forces.
+"""
 
 from pathlib import Path
 
@@ -6,6 +12,10 @@ import numpy as np
 
 from gsp_drake import files
 from gsp_drake.control.registry import CONTROLLERS
+
+SMOOTHING_S = 0.02  # moving-average window of the chattering signals
+FORCE_SMOOTHING_S = 0.05  # the forces' switching pattern is irregular: 20 ms leave ±5 N
+LEG_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
 def _plt():
@@ -25,17 +35,93 @@ def _e2(s):
     return s["leg_velocities"] - s["desired_leg_velocities"]
 
 
-def _lines(ax, runs, names, fn, leg, scale=1.0, lw=1.0):
+def _forces(s):
+    return s.get("applied_leg_forces", s["leg_forces"])
+
+
+def moving_average(values, time, window=SMOOTHING_S):
+    """Centred moving average over ``window`` s of (N,) or (N, k) samples (shorter at the
+    ends, where the window is cut)."""
+    values = np.asarray(values, float)
+    step = float(np.median(np.diff(time))) if len(time) > 1 else window
+    n = min(max(1, int(round(window / step))), len(values))
+    kernel = np.ones(n)
+    flat = values.reshape(len(values), -1)
+    counts = np.convolve(np.ones(len(values)), kernel, mode="same")
+    out = np.column_stack([np.convolve(flat[:, j], kernel, mode="same") / counts
+                           for j in range(flat.shape[1])])
+    return out.reshape(values.shape)
+
+
+def _rolling_extremes(low, high, time, window=SMOOTHING_S):
+    """Rolling minimum of ``low`` and maximum of ``high`` over ``window`` s."""
+    step = float(np.median(np.diff(time))) if len(time) > 1 else window
+    n = min(max(1, int(round(window / step))), len(low))
+    pad_low = np.pad(low, (n // 2, n - 1 - n // 2), mode="edge")
+    pad_high = np.pad(high, (n // 2, n - 1 - n // 2), mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view
+    return windows(pad_low, n).min(axis=1), windows(pad_high, n).max(axis=1)
+
+
+def _lines(ax, runs, names, fn, leg, scale=1.0, lw=1.2):
     for name in names:
         s = runs[name]
         ax.plot(s["time"], scale * fn(s)[:, leg], color=CONTROLLERS[name].color, lw=lw,
                 label=CONTROLLERS[name].label)
 
 
-def _save(fig, out_dir, name):
-    fig.tight_layout()
+def _chattering(ax, runs, names, fn, leg, scale=1.0):
+    """Light raw traces under their 20 ms moving averages."""
+    for name in names:
+        s = runs[name]
+        y = scale * fn(s)[:, leg]
+        color = CONTROLLERS[name].color
+        ax.plot(s["time"], y, color=color, lw=0.4, alpha=0.25)
+        ax.plot(s["time"], moving_average(y, s["time"]), color=color, lw=1.4,
+                label=f"{CONTROLLERS[name].label} ({1e3 * SMOOTHING_S:.0f} ms mean)")
+
+
+def _legend_below(fig, ax, ncol=6):
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=9, frameon=False)
+
+
+def _save(fig, out_dir, name, bottom=0.0):
+    fig.tight_layout(rect=(0, bottom, 1, 1))
     files.save_figure(fig, Path(out_dir) / name, dpi=110)
     _plt().close(fig)
+
+
+def _force_panels(runs, names, title, out_dir, name, step_time=None):
+    """One panel per controller, the six legs in each: light raw forces, 20 ms averages."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(names), 1, figsize=(11, 2.1 * len(names) + 0.8),
+                             sharex=True)
+    for ax, controller in zip(axes, names):
+        s = runs[controller]
+        f = _forces(s)
+        mean = moving_average(f, s["time"], FORCE_SMOOTHING_S)
+        # The raw forces of all six legs as one light band: their min and max over 20 ms.
+        low_band, high_band = _rolling_extremes(f.min(axis=1), f.max(axis=1), s["time"])
+        ax.fill_between(s["time"], low_band, high_band, color="0.85", lw=0,
+                        label="raw, all legs")
+        for leg in range(6):
+            ax.plot(s["time"], mean[:, leg], color=LEG_COLORS[leg], lw=0.9,
+                    label=f"leg {leg + 1}")
+        if step_time is not None:
+            ax.axvline(step_time, color="k", ls=":", lw=0.8)
+        ax.set_title(f"{CONTROLLERS[controller].label}: {1e3 * FORCE_SMOOTHING_S:.0f} ms means "
+                     f"(lines); raw forces within [{f.min():.0f}, {f.max():.0f}] N (grey)",
+                     fontsize=10)
+        ax.set_ylabel("f (N)")
+        low, high = np.percentile(mean, [0.5, 99.5])
+        pad = 0.15 * (high - low) + 1.0
+        ax.set_ylim(low - pad, high + pad)  # the means; the raw switching runs off the axis
+        ax.grid(True, lw=0.3)
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle(title)
+    _legend_below(fig, axes[0], ncol=7)
+    _save(fig, out_dir, name, bottom=0.03)
 
 
 def write_figures(signals, out_dir):
@@ -47,120 +133,152 @@ def write_figures(signals, out_dir):
     three = ["pd", "linear_smc", "finite_time_smc"]
     all5 = list(cplx)
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     _lines(ax[0], lift, three, _e1, 0, 1e3)
     ax[0].set(title="(a) tracking error, leg 1", xlabel="t (s)", ylabel="e1 (mm)")
     ax[1].plot(lift["pd"]["time"], lift["pd"]["desired_leg_lengths"][:, 0], "k--",
                label="desired")
     _lines(ax[1], lift, three, lambda s: s["leg_lengths"], 0)
     ax[1].set(title="(b) leg 1 length", xlabel="t (s)", ylabel="r (m)")
-    ax[1].legend()
+    for a in ax:
+        a.grid(True, lw=0.3)
     fig.suptitle("Case 1, vertical lift (Fig. 5)")
-    _save(fig, out_dir, "fig05_vertical_lift_tracking.png")
+    _legend_below(fig, ax[1])
+    _save(fig, out_dir, "fig05_vertical_lift_tracking.png", bottom=0.07)
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
-    _lines(ax[0], lift, three, _e2, 0)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    _chattering(ax[0], lift, three, _e2, 0)
     ax[0].set(title="(a) velocity error, leg 1", xlabel="t (s)", ylabel="e2 (m/s)")
-    _lines(ax[1], lift, three, lambda s: s["leg_forces"], 0, lw=0.6)
-    ax[1].set(title="(b) force, leg 1", xlabel="t (s)", ylabel="f (N)")
-    ax[1].legend()
+    swing = 0.0
+    for name in three:
+        s = lift[name]
+        ax[1].plot(s["time"], moving_average(_forces(s)[:, 0], s["time"], FORCE_SMOOTHING_S),
+                   color=CONTROLLERS[name].color, lw=1.4)
+        swing = max(swing, float(np.abs(_forces(s)[:, 0]).max()))
+    ax[1].set(title=f"(b) force, leg 1: {1e3 * FORCE_SMOOTHING_S:.0f} ms means (raw: within "
+              f"±{swing:.0f} N)", xlabel="t (s)", ylabel="f (N)")
+    for a in ax:
+        a.grid(True, lw=0.3)
     fig.suptitle("Case 1, vertical lift (Fig. 6)")
-    _save(fig, out_dir, "fig06_vertical_lift_velocity_force.png")
+    _legend_below(fig, ax[0], ncol=3)
+    _save(fig, out_dir, "fig06_vertical_lift_velocity_force.png", bottom=0.07)
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
     pair = ["finite_time_smc", "finite_time_smc_sat"]
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.2))
     _lines(ax[0], lift, pair, _e1, 0, 1e3)
     ax[0].set(title="(a) tracking error, leg 1", xlabel="t (s)", ylabel="e1 (mm)")
-    _lines(ax[1], lift, pair, lambda s: s["leg_forces"], 0, lw=0.6)
-    ax[1].set(title="(b) force, leg 1", xlabel="t (s)", ylabel="f (N)")
-    ax[1].legend()
-    fig.suptitle("Case 1: sign vs saturation (Fig. 7)")
+    for k, name in enumerate(pair):
+        s = lift[name]
+        f = _forces(s)[:, 0]
+        ax[k + 1].plot(s["time"], f, color=CONTROLLERS[name].color, lw=0.3, alpha=0.3,
+                       label="raw")
+        ax[k + 1].plot(s["time"], moving_average(f, s["time"], FORCE_SMOOTHING_S), color="k",
+                       lw=1.2, label=f"{1e3 * FORCE_SMOOTHING_S:.0f} ms mean")
+        ax[k + 1].set(title=f"({'bc'[k]}) force, leg 1: {CONTROLLERS[name].label}",
+                      xlabel="t (s)", ylabel="f (N)")
+        ax[k + 1].legend(fontsize=8, loc="upper right")
+    ax[2].sharey(ax[1])
+    for a in ax:
+        a.grid(True, lw=0.3)
+    ax[0].legend(fontsize=8)
+    fig.suptitle("Case 1: sign vs saturation (Fig. 7), force axes shared")
     _save(fig, out_dir, "fig07_sign_vs_saturation.png")
 
-    fig, ax = plt.subplots(figsize=(8, 4))
-    _lines(ax, cplx, all5, _e1, 0, 1e3)
-    ax.set(title="Case 2: tracking error of leg 1 (Fig. 8)", xlabel="t (s)", ylabel="e1 (mm)",
-           yscale="symlog")
-    ax.legend()
-    _save(fig, out_dir, "fig08_complex_error_leg1.png")
+    fig, ax = plt.subplots(figsize=(9, 4.6))
+    for name in all5:
+        s = cplx[name]
+        ax.semilogy(s["time"], 1e3 * np.abs(_e1(s)[:, 0]) + 1e-4,
+                    color=CONTROLLERS[name].color, lw=1.0, label=CONTROLLERS[name].label)
+    ax.set(title="Case 2: tracking error of leg 1 (Fig. 8)", xlabel="t (s)",
+           ylabel="|e1| (mm), log scale")
+    ax.grid(True, which="both", lw=0.3)
+    _legend_below(fig, ax, ncol=5)
+    _save(fig, out_dir, "fig08_complex_error_leg1.png", bottom=0.07)
 
-    for name, fn, ylabel, title, fname in (
-            ("lengths", lambda s: s["leg_lengths"], "r (m)",
-             "Case 2: leg lengths (Fig. 9)", "fig09_complex_tracking.png"),
-            ("forces", lambda s: s["leg_forces"], "f (N)",
-             "Case 2: leg forces (Fig. 11)", "fig11_complex_forces.png")):
-        fig, axes = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
-        for leg, ax in enumerate(axes.flat):
-            if name == "lengths":
-                ax.plot(cplx["pd"]["time"], cplx["pd"]["desired_leg_lengths"][:, leg], "k--",
-                        lw=1.5, label="desired")
-            _lines(ax, cplx, all5, fn, leg, lw=0.6 if name == "forces" else 1.0)
-            ax.set(title=f"leg {leg + 1}", ylabel=ylabel)
-        axes.flat[0].legend(fontsize=7)
-        fig.suptitle(title)
-        _save(fig, out_dir, fname)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.6), sharex=True)
+    for leg, ax in enumerate(axes.flat):
+        ax.plot(cplx["pd"]["time"], cplx["pd"]["desired_leg_lengths"][:, leg], "k--",
+                lw=1.5, label="desired")
+        _lines(ax, cplx, all5, lambda s: s["leg_lengths"], leg)
+        ax.set(title=f"leg {leg + 1}", ylabel="r (m)")
+        ax.grid(True, lw=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+    fig.suptitle("Case 2: leg lengths (Fig. 9); Prop SM and PropSat lie under the desired "
+                 "curve")
+    _legend_below(fig, axes.flat[0])
+    _save(fig, out_dir, "fig09_complex_tracking.png", bottom=0.05)
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     for k, leg in enumerate((0, 3)):
-        _lines(ax[k], cplx, all5, _e2, leg, lw=0.6)
+        _chattering(ax[k], cplx, all5, _e2, leg)
         ax[k].set(title=f"velocity error, leg {leg + 1}", xlabel="t (s)", ylabel="e2 (m/s)")
-    ax[0].legend(fontsize=7)
+        ax[k].grid(True, lw=0.3)
     fig.suptitle("Case 2: velocity tracking of L1 and L4 (Fig. 10)")
-    _save(fig, out_dir, "fig10_complex_velocity_L1_L4.png")
+    _legend_below(fig, ax[0], ncol=5)
+    _save(fig, out_dir, "fig10_complex_velocity_L1_L4.png", bottom=0.08)
+
+    _force_panels(cplx, all5, "Case 2: leg forces (Fig. 11)", out_dir,
+                  "fig11_complex_forces.png")
 
     def position_error(s):
         return np.linalg.norm(s["true_position"] - s["desired_pose"][:, :3], axis=1)
 
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = plt.subplots(figsize=(9, 4.6))
     for name in dist:
         s = dist[name]
         ax.semilogy(s["time"], 1e3 * position_error(s) + 1e-6, color=CONTROLLERS[name].color,
                     label=CONTROLLERS[name].label)
     ax.axvline(1.0, color="k", ls=":", lw=0.8)
     ax.set(title="Case 3: platform position error, disturbance step at 1 s (Fig. 12)",
-           xlabel="t (s)", ylabel="|p - p_d| (mm)")
-    ax.legend()
-    _save(fig, out_dir, "fig12_disturbance_error.png")
+           xlabel="t (s)", ylabel="|p - p_d| (mm), log scale")
+    ax.grid(True, which="both", lw=0.3)
+    _legend_below(fig, ax, ncol=5)
+    _save(fig, out_dir, "fig12_disturbance_error.png", bottom=0.07)
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.4))
     for k, axis in enumerate("xyz"):
         s0 = dist["pd"]
         axes[k].plot(s0["time"], s0["desired_pose"][:, k], "k--", label="desired")
         for name in dist:
             axes[k].plot(dist[name]["time"], dist[name]["true_position"][:, k],
-                         color=CONTROLLERS[name].color, label=CONTROLLERS[name].label, lw=0.9)
+                         color=CONTROLLERS[name].color, label=CONTROLLERS[name].label, lw=1.0)
+        axes[k].axvline(1.0, color="k", ls=":", lw=0.8)
         axes[k].set(title=f"platform {axis}", xlabel="t (s)", ylabel=f"{axis} (m)")
-    axes[0].legend(fontsize=7)
-    fig.suptitle("Case 3: platform trajectory under the disturbance step (Fig. 13)")
-    _save(fig, out_dir, "fig13_disturbance_trajectories.png")
+        axes[k].grid(True, lw=0.3)
+    fig.suptitle("Case 3: platform trajectory under the disturbance step at 1 s (Fig. 13)")
+    _legend_below(fig, axes[0])
+    _save(fig, out_dir, "fig13_disturbance_trajectories.png", bottom=0.08)
 
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
-    for leg, ax in enumerate(axes.flat):
-        _lines(ax, dist, list(dist), lambda s: s["leg_forces"], leg, lw=0.6)
-        ax.axvline(1.0, color="k", ls=":", lw=0.8)
-        ax.set(title=f"leg {leg + 1}", ylabel="f (N)")
-    axes.flat[0].legend(fontsize=7)
-    fig.suptitle("Case 3: leg forces under the disturbance step (Fig. 14)")
-    _save(fig, out_dir, "fig14_disturbance_forces.png")
+    _force_panels(dist, list(dist), "Case 3: leg forces under the disturbance step at 1 s "
+                  "(Fig. 14)", out_dir, "fig14_disturbance_forces.png", step_time=1.0)
 
 
 def plot_run(signals, out_path, title):
     """Errors and forces of one run (``gsp-drake simulate``)."""
     plt = _plt()
-    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.2))
     t = signals["time"]
+    e2, forces = _e2(signals), _forces(signals)
     for leg in range(6):
-        ax[0].plot(t, 1e3 * _e1(signals)[:, leg], lw=0.8, label=f"leg {leg + 1}")
-        ax[1].plot(t, _e2(signals)[:, leg], lw=0.6)
-        ax[2].plot(t, signals["leg_forces"][:, leg], lw=0.6)
+        color = LEG_COLORS[leg]
+        ax[0].plot(t, 1e3 * _e1(signals)[:, leg], lw=1.0, color=color, label=f"leg {leg + 1}")
+        ax[1].plot(t, e2[:, leg], lw=0.3, alpha=0.25, color=color)
+        ax[1].plot(t, moving_average(e2[:, leg], t), lw=1.1, color=color)
+        ax[2].plot(t, forces[:, leg], lw=0.3, alpha=0.25, color=color)
+        ax[2].plot(t, moving_average(forces[:, leg], t), lw=1.1, color=color)
     ax[0].set(title="tracking error", xlabel="t (s)", ylabel="e1 (mm)")
-    ax[1].set(title="velocity error", xlabel="t (s)", ylabel="e2 (m/s)")
-    ax[2].set(title="leg forces", xlabel="t (s)", ylabel="f (N)")
-    ax[0].legend(fontsize=7)
+    ax[1].set(title=f"velocity error (light raw, {1e3 * SMOOTHING_S:.0f} ms mean)",
+              xlabel="t (s)", ylabel="e2 (m/s)")
+    ax[2].set(title=f"leg forces (light raw, {1e3 * SMOOTHING_S:.0f} ms mean)",
+              xlabel="t (s)", ylabel="f (N)")
+    for a in ax:
+        a.grid(True, lw=0.3)
     fig.suptitle(title)
-    fig.tight_layout()
+    _legend_below(fig, ax[0])
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     files.save_figure(fig, out_path, dpi=110)
     plt.close(fig)
 
 
-__all__ = ["write_figures", "plot_run"]
+__all__ = ["moving_average", "plot_run", "write_figures"]

@@ -4,6 +4,8 @@ import csv
 import io
 from pathlib import Path
 
+import numpy as np
+
 from gsp_drake import files
 from gsp_drake.control.registry import CONTROLLERS
 from gsp_drake.study.paper import (
@@ -13,8 +15,8 @@ from gsp_drake.study.paper import (
 )
 
 
-def _fmt(values, digits=3):
-    return " ".join(f"{v:.{digits}g}" if v is not None else "–" for v in values)
+def _cell(value, digits=3):
+    return "–" if value is None else f"{value:.{digits}g}"
 
 
 def write_tables(metrics, out_dir):
@@ -35,23 +37,34 @@ def write_tables(metrics, out_dir):
             "force_total_variation_N": m["force_total_variation_N"],
         })
     md = ["# Case 2 (complex trajectory): Table 2 and Table 3 equivalents", "",
-          "Legs 1-6. Ours: `gsp-drake reproduce`; paper: Jing & Yu 2025, Tables 2-3.", "",
-          "## Table 2: average tracking error over the final 1 s (m)", "",
-          "| method | ours | paper |", "|---|---|---|"]
-    md += [f"| {r['method']} | {_fmt(r['avg_error_m_ours'])} | "
-           f"{_fmt(r['avg_error_m_paper']) if r['avg_error_m_paper'] else '–'} |" for r in rows]
-    md += ["", "## Table 2: convergence time (steps of 1 ms)", "", "| method | ours | paper |",
-           "|---|---|---|"]
-    md += [f"| {r['method']} | {_fmt(r['convergence_steps_ours'], 4)} | "
-           f"{_fmt(r['convergence_steps_paper'], 4) if r['convergence_steps_paper'] else '–'} |"
+          "Ours: `gsp-drake reproduce`; paper: Jing & Yu 2025, Tables 2-3. One column per "
+          "leg; – where the paper gives no value.", ""]
+    sections = (("Table 2: average tracking error over the final 1 s (m)", "avg_error_m", 3),
+                ("Table 2: convergence time (steps of 1 ms)", "convergence_steps", 4),
+                ("Table 3: control effort ∫f² dt (N² s)", "effort_N2s", 4))
+    header = "| method | source | " + " | ".join(f"leg {k}" for k in range(1, 7)) + " | mean |"
+    rule = "|---|---|" + "---|" * 7
+    for title, key, digits in sections:
+        md += [f"## {title}", "", header, rule]
+        for r in rows:
+            for source in ("ours", "paper"):
+                values = r[f"{key}_{source}"]
+                if values is None:
+                    if source == "paper":
+                        continue
+                    values = [None] * 6
+                known = [v for v in values if v is not None]
+                mean = float(np.mean(known)) if len(known) == 6 else None
+                md.append(f"| {r['method']} | {source} | "
+                          + " | ".join(_cell(v, digits) for v in values)
+                          + f" | {_cell(mean, digits)} |")
+        md.append("")
+    md += ["## Chattering: total variation of each force Σ|f[k+1] - f[k]| (N)", "",
+           "| method | " + " | ".join(f"leg {k}" for k in range(1, 7)) + " |",
+           "|---|" + "---|" * 6]
+    md += [f"| {r['method']} | "
+           + " | ".join(_cell(v, 4) for v in r["force_total_variation_N"]) + " |"
            for r in rows]
-    md += ["", "## Table 3: control effort ∫f² dt (N² s)", "", "| method | ours | paper |",
-           "|---|---|---|"]
-    md += [f"| {r['method']} | {_fmt(r['effort_N2s_ours'], 4)} | "
-           f"{_fmt(r['effort_N2s_paper'], 4) if r['effort_N2s_paper'] else '–'} |" for r in rows]
-    md += ["", "## Chattering: total variation of each force Σ|f[k+1] - f[k]| (N)", "",
-           "| method | ours |", "|---|---|"]
-    md += [f"| {r['method']} | {_fmt(r['force_total_variation_N'], 4)} |" for r in rows]
     files.write_text(out_dir / "tables.md", "\n".join(md) + "\n")
     handle = io.StringIO(newline="")
     writer = csv.writer(handle)
