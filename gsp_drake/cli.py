@@ -219,7 +219,8 @@ def build_parser():
                      help="also write Meshcat replays of the proposed controller in Cases 2, 3")
     rep.set_defaults(run=_reproduce)
     swp = sub.add_parser("sweep", help="a parameter sweep or Monte Carlo study on Dask")
-    swp.add_argument("spec", help="the sweep spec (YAML)")
+    swp.add_argument("spec", help="a sweep spec (YAML), or a shipped one: robustness, "
+                     "claim_step_rejection, claim_saturation, claim_effort")
     swp.add_argument("--out", required=True)
     swp.add_argument("--workers", type=_positive_int, default=None,
                      help="local worker processes (default: one per core)")

@@ -20,3 +20,9 @@ def scenario_dir():
     """The folder of the shipped scenario YAML files."""
     with as_file(files(SCENARIOS_PACKAGE).joinpath("scenarios")) as path:
         return Path(path)
+
+
+def sweep_spec_dir():
+    """The folder of the shipped sweep specs (the README's studies)."""
+    with as_file(files("gsp_drake.study").joinpath("sweeps")) as path:
+        return Path(path)

@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from gsp_drake.control.registry import controller_entry, make_controller
 from gsp_drake.errors import one_line
+from gsp_drake.resources import sweep_spec_dir
 from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
 from gsp_drake.simulation.scenarios import ScenarioConfig, load_scenario
 from gsp_drake.study.cases import run_metrics
@@ -146,9 +147,21 @@ def apply_values(scenario, values):
     return scenario.validate()
 
 
+def spec_path(name_or_path):
+    """A shipped spec by name (``robustness``, ...) or a YAML path."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml"):
+        return path
+    shipped = sorted(p.stem for p in sweep_spec_dir().glob("*.yaml"))
+    if str(name_or_path) not in shipped:
+        raise ValueError(f"unknown sweep {name_or_path!r}: give a YAML file or one of "
+                         f"{shipped}")
+    return sweep_spec_dir() / f"{name_or_path}.yaml"
+
+
 def load_sweep(path):
     """Reads and checks a spec; ValueError naming what is wrong (nothing runs before)."""
-    path = Path(path)
+    path = spec_path(path)
     where = f"sweep spec {path}"
     try:
         raw = yaml.safe_load(path.read_text())
@@ -319,13 +332,13 @@ def finished_runs(path, expected_columns):
         return {row[0] for row in reader if len(row) == len(header)}
 
 
-def run_sweep(spec_path, out, workers=None, scheduler=None, log=print):
+def run_sweep(spec, out, workers=None, scheduler=None, log=print):
     """Runs (or resumes) a sweep; returns the path of results.csv."""
     from dask.distributed import Client, LocalCluster, as_completed
 
     from gsp_drake import files
 
-    sweep = load_sweep(spec_path)
+    sweep = load_sweep(spec)
     out = files.writable_folder(out)
     results = out / "results.csv"
     header = columns(sweep)
@@ -460,8 +473,13 @@ def _grid_keys(sweep):
 
 
 def _number(text):
+    """A cell as a number: a vector (JSON text) gives its Euclidean norm."""
     try:
         value = float(text)
     except (TypeError, ValueError):
-        return None
-    return value if math.isfinite(value) else None
+        try:
+            vector = json.loads(text)
+            value = float(np.linalg.norm(vector)) if isinstance(vector, list) else None
+        except (TypeError, ValueError):
+            return None
+    return value if value is not None and math.isfinite(value) else None
