@@ -239,7 +239,7 @@ def scenario_names():
 
 
 def load_scenario(name_or_path):
-    """A scenario by name (gsp_drake/scenarios/NAME.yaml) or from a YAML path."""
+    """A scenario by name (gsp_drake/simulation/scenarios/NAME.yaml) or from a YAML path."""
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
         if name_or_path not in scenario_names():
