@@ -54,7 +54,7 @@ def test_a_sweep_records_every_run_and_its_divergence(swept):
     calm = [r for r in rows if r not in pushed]
     assert all(r["status"] == "ok" and float(r["average_tracking_error_m"]) > 0 for r in calm)
     assert all(r["controller.d0"] == "" for r in rows if r["controller"] == "pd")
-    assert (folder / "out" / "sweep_line.png").exists()
+    assert (folder / "out" / "sweep_heatmap.png").exists()  # two numeric keys: a heatmap
 
 
 def test_a_sweep_row_is_the_direct_run_of_its_values(swept):

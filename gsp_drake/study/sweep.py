@@ -79,7 +79,8 @@ class Sweep:
     scenario: ScenarioConfig
     scenario_text: str  # the scenario as YAML, sent to the workers
     controllers: list[str]
-    keys: list[str]
+    keys: list[str]  # the grid's keys, then the random ones
+    grid_keys: list[str]
     tasks: list[Task]
 
 
@@ -242,7 +243,8 @@ def load_sweep(path):
         except ValueError as error:
             raise ValueError(f"{where}: run {task.values}: {error}") from None
     scenario_text = yaml.safe_dump(dataclasses.asdict(scenario))
-    return Sweep(path, scenario, scenario_text, list(head.controllers), keys, tasks)
+    return Sweep(path, scenario, scenario_text, list(head.controllers), keys, list(grid),
+                 tasks)
 
 
 def _key_type(key, controllers, where):
@@ -413,8 +415,8 @@ def write_plots(results_path, sweep, out, metric="average_tracking_error_m"):
     rows = [r for r in read_results(results_path) if r["run"] in
             {t.run for t in sweep.tasks}]
     numeric = [k for k in sweep.keys if all(_number(r.get(k)) is not None for r in rows)]
-    random_keys = [k for k in sweep.keys if k not in _grid_keys(sweep)]
-    grid_keys = [k for k in _grid_keys(sweep) if k in numeric]
+    random_keys = [k for k in sweep.keys if k not in sweep.grid_keys]
+    grid_keys = [k for k in sweep.grid_keys if k in numeric]
     written = []
 
     def value(row):
@@ -465,11 +467,6 @@ def write_plots(results_path, sweep, out, metric="average_tracking_error_m"):
         plt.close(fig)
         written.append("sweep_heatmap.png")
     return written
-
-
-def _grid_keys(sweep):
-    head = yaml.safe_load(Path(sweep.spec_path).read_text())
-    return list((head.get("grid") or {}).keys())
 
 
 def _number(text):
