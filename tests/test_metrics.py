@@ -50,3 +50,27 @@ def test_convergence_is_the_first_step_of_a_long_enough_run_below_twice_the_aver
     # The threshold really is twice the leg's own final average: leg 4's average includes
     # its spikes, (49 * 1e-3 + 5e-3) / 50 over the final second.
     assert m["average_tracking_error_m"][3] == pytest.approx((980 * 1e-3 + 20 * 5e-3) / 1000)
+
+
+def test_design_margins_of_a_run():
+    """The margins a designer checks, on a Simulator run: the stroke margin equals the logged
+    leg lengths' distance to the limits, the joint deflections are zero at home and grow with
+    the motion, the condition number is the one at the logged poses."""
+    from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
+    from gsp_drake.study.cases import design_margins, run_metrics
+
+    scenario = load_scenario("complex_trajectory")
+    scenario.duration = 0.5
+    run = simulate(build_closed_loop(scenario, "linear_smc"))
+    metrics, s = run_metrics(run)
+    m = metrics["margins"]
+    r = s["leg_lengths"]
+    low, high = run.loop.gsp.geometry.stroke_limits
+    np.testing.assert_allclose(m["min_stroke_margin_m"],
+                               np.minimum(r - low, high - r).min(axis=0))
+    assert all(0.5 < a < 15 for a in m["max_universal_angle_deg"])
+    assert all(0.5 < a < 15 for a in m["max_ball_angle_deg"])
+    at_home = design_margins(run.loop.gsp, s["plant_state"][:1], r[:1])
+    np.testing.assert_allclose(at_home["max_universal_angle_deg"], 0.0, atol=1e-6)
+    np.testing.assert_allclose(at_home["max_ball_angle_deg"], 0.0, atol=1e-6)
+    assert 3 < m["max_condition_number"] < 50

@@ -65,6 +65,13 @@ class FkResult:
     iterate, ``iterations`` the LM steps taken, ``initial_guess`` the dual quaternion it started
     from, ``dual_quaternion`` the solution's (NaN where not converged): pass it as the next
     solve's ``initial_guess`` to warm-start.
+
+    How much to trust a converged pose: ``condition_number`` is the leg Jacobian's (Frobenius)
+    condition number at it, ``pose_error_bound`` the first-order bound ‖J⁻¹‖ √6 · residual on its
+    error (m for the position, rad for the rotation), and ``ill_conditioned`` flags a solve near
+    a singularity (condition number above the solver's ``condition_limit``): leg-length errors
+    move such a pose by much more than themselves, and a nearby assembly mode may be the one
+    found.
     """
 
     position: np.ndarray
@@ -74,6 +81,9 @@ class FkResult:
     residual: np.ndarray
     initial_guess: np.ndarray
     dual_quaternion: np.ndarray = None  # the solution's unit dual quaternion (a warm start)
+    condition_number: np.ndarray = None
+    pose_error_bound: np.ndarray = None
+    ill_conditioned: np.ndarray = None
 
 
 class LevenbergMarquardt:
@@ -124,8 +134,13 @@ class ForwardKinematics:
     """
 
     def __init__(self, geometry, initializer="svr", *, tolerance=1e-10, max_iterations=50,
-                 workspace=None, log=None):
+                 workspace=None, log=None, condition_limit=1e4):
+        if not condition_limit >= 1:
+            raise ValueError(f"condition_limit must be >= 1, got {condition_limit}")
+        self.condition_limit = float(condition_limit)
         self.geometry = geometry
+        self._base = np.ascontiguousarray(geometry.base_points)
+        self._platform = np.ascontiguousarray(geometry.platform_points)
         if isinstance(initializer, Initializer):
             initializer.check_geometry(geometry)
             self.initializer = initializer
@@ -137,6 +152,10 @@ class ForwardKinematics:
         self.lm = LevenbergMarquardt(geometry, max_iterations=max_iterations,
                                      tolerance=tolerance)
         self.tolerance = float(tolerance)
+
+    def condition_of(self, pose):
+        """The leg Jacobian's (Frobenius) condition number at pose (7,) = (p, quaternion)."""
+        return lm_kernels.leg_jacobian_condition(pose, self._base, self._platform)[0]
 
     def initial_guess(self, leg_lengths):
         r = validate_leg_lengths(self.geometry, leg_lengths)
@@ -158,15 +177,27 @@ class ForwardKinematics:
         rho, pose, residual, iterations = self.lm.solve(r, rho0)
         if single:
             if residual <= self.tolerance:
+                condition, inverse = lm_kernels.leg_jacobian_condition(pose, self._base,
+                                                                       self._platform)
                 return FkResult(position=pose[:3], quaternion=pose[3:], converged=True,
                                 iterations=iterations, residual=residual, initial_guess=rho0,
-                                dual_quaternion=rho)
+                                dual_quaternion=rho, condition_number=condition,
+                                pose_error_bound=inverse * math.sqrt(6.0) * residual,
+                                ill_conditioned=condition > self.condition_limit)
             return FkResult(position=np.full(3, np.nan), quaternion=np.full(4, np.nan),
                             converged=False, iterations=iterations, residual=residual,
-                            initial_guess=rho0, dual_quaternion=np.full(8, np.nan))
+                            initial_guess=rho0, dual_quaternion=np.full(8, np.nan),
+                            condition_number=math.nan, pose_error_bound=math.nan,
+                            ill_conditioned=False)
         converged = residual <= self.tolerance
         pose[~converged] = np.nan
         rho[~converged] = np.nan
+        condition, inverse = lm_kernels.leg_jacobian_conditions(pose, self._base,
+                                                                self._platform)
+        condition[~converged] = np.nan
+        bound = inverse * np.sqrt(6.0) * residual
+        bound[~converged] = np.nan
         return FkResult(position=pose[:, :3], quaternion=pose[:, 3:], converged=converged,
                         iterations=iterations, residual=residual, initial_guess=rho0,
-                        dual_quaternion=rho)
+                        dual_quaternion=rho, condition_number=condition, pose_error_bound=bound,
+                        ill_conditioned=converged & (condition > self.condition_limit))

@@ -194,3 +194,71 @@ def solve_into(Q, r, rho0, f_tolerance, max_iterations, initial_damping, toleran
     pose_out[:] = pose
     rho_out[:] = rho
     return True
+
+
+@njit(cache=True)
+def leg_jacobian_condition(pose, base, platform):
+    """(‖J‖_F ‖J⁻¹‖_F, ‖J⁻¹‖_F) of the leg Jacobian J (rows [u_iᵀ, (R b_i × u_i)ᵀ], ṙ = J [v; ω])
+    at pose = (p, quaternion w-x-y-z): the Frobenius condition number (at least the 2-norm one,
+    at most 6 times it) and the norm that bounds how far leg-length errors move the pose,
+    |δ[p; θ]| ≤ ‖J⁻¹‖ |δr|. Gauss-Jordan with partial pivoting on the 6 x 6 (no LAPACK call:
+    about a microsecond). inf where J is singular."""
+    w, x, y, z = pose[3], pose[4], pose[5], pose[6]
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    A = np.zeros((6, 12))
+    norm_j = 0.0
+    for i in range(6):
+        b0 = R[0, 0] * platform[i, 0] + R[0, 1] * platform[i, 1] + R[0, 2] * platform[i, 2]
+        b1 = R[1, 0] * platform[i, 0] + R[1, 1] * platform[i, 1] + R[1, 2] * platform[i, 2]
+        b2 = R[2, 0] * platform[i, 0] + R[2, 1] * platform[i, 1] + R[2, 2] * platform[i, 2]
+        l0, l1, l2 = pose[0] + b0 - base[i, 0], pose[1] + b1 - base[i, 1], \
+            pose[2] + b2 - base[i, 2]
+        length = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+        if not length > 0.0:
+            return math.inf, math.inf
+        u0, u1, u2 = l0 / length, l1 / length, l2 / length
+        row = (u0, u1, u2, b1 * u2 - b2 * u1, b2 * u0 - b0 * u2, b0 * u1 - b1 * u0)
+        for j in range(6):
+            A[i, j] = row[j]
+            norm_j += row[j] * row[j]
+        A[i, 6 + i] = 1.0
+    scale = math.sqrt(norm_j)
+    for col in range(6):
+        pivot = col
+        for i in range(col + 1, 6):
+            if abs(A[i, col]) > abs(A[pivot, col]):
+                pivot = i
+        if not abs(A[pivot, col]) > 1e-14 * scale:
+            return math.inf, math.inf
+        if pivot != col:
+            for j in range(12):
+                A[col, j], A[pivot, j] = A[pivot, j], A[col, j]
+        d = A[col, col]
+        for j in range(12):
+            A[col, j] /= d
+        for i in range(6):
+            if i != col:
+                factor = A[i, col]
+                if factor != 0.0:
+                    for j in range(12):
+                        A[i, j] -= factor * A[col, j]
+    norm_inv = 0.0
+    for i in range(6):
+        for j in range(6, 12):
+            norm_inv += A[i, j] * A[i, j]
+    norm_inv = math.sqrt(norm_inv)
+    return scale * norm_inv, norm_inv
+
+
+@njit(cache=True)
+def leg_jacobian_conditions(poses, base, platform):
+    """``leg_jacobian_condition`` of each row of poses (N, 7)."""
+    n = poses.shape[0]
+    condition = np.empty(n)
+    inverse_norm = np.empty(n)
+    for k in range(n):
+        condition[k], inverse_norm[k] = leg_jacobian_condition(poses[k], base, platform)
+    return condition, inverse_norm

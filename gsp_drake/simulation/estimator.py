@@ -26,7 +26,10 @@ class FkEstimator(LeafSystem):
     the held solution and falls back to the SVR guess when that does not converge. Every
     estimate is the converged solution (residual <= 1e-10 m), so the guess changes how fast,
     never what, it estimates. ``pose_estimate`` is (p, quaternion w-x-y-z); ``fk_status`` is
-    (converged, iterations, residual, used_fallback). A solve that does not converge raises
+    (converged, iterations, residual, used_fallback, condition_number, ill_conditioned): the leg
+    Jacobian's condition number at the estimate, and 1 where it is above the solver's
+    ``condition_limit`` (near a singularity, see ``FkResult``). A solve that does not converge
+    raises
     RuntimeError naming the time: no pose is made up.
 
     .. pydrake_system::
@@ -49,7 +52,7 @@ class FkEstimator(LeafSystem):
         self.leg_lengths_input = self.DeclareVectorInputPort("leg_lengths", 6)
         home = np.concatenate([geometry.home_position, geometry.home_quaternion])
         self._pose = self.DeclareDiscreteState(BasicVector(home))
-        self._status = self.DeclareDiscreteState(BasicVector([0.0, 0.0, 0.0, 0.0]))
+        self._status = self.DeclareDiscreteState(BasicVector(np.zeros(6)))
         self._guess = self.DeclareDiscreteState(BasicVector(
             dual_quaternion(geometry.home_position, geometry.home_quaternion)))
         self.pose_estimate_output = self.DeclareStateOutputPort("pose_estimate", self._pose)
@@ -70,12 +73,15 @@ class FkEstimator(LeafSystem):
         rho = discrete_state.get_mutable_vector(self._guess).get_mutable_value()
         lm = self.fk.lm
         status[3] = 0.0
-        if warm and lm.solve_into(r, context.get_discrete_state(self._guess).get_value(),
-                                  pose, status, rho):
-            return
-        status[3] = 1.0 if warm else 0.0
-        if np.all(np.isfinite(r)) and np.all(r > 0) and \
-                lm.solve_into(r, self.fk.initializer.guess(r), pose, status, rho):
+        solved = warm and lm.solve_into(r, context.get_discrete_state(self._guess).get_value(),
+                                        pose, status, rho)
+        if not solved:
+            status[3] = 1.0 if warm else 0.0
+            solved = np.all(np.isfinite(r)) and np.all(r > 0) and \
+                lm.solve_into(r, self.fk.initializer.guess(r), pose, status, rho)
+        if solved:
+            status[4] = self.fk.condition_of(pose)
+            status[5] = float(status[4] > self.fk.condition_limit)
             return
         raise DivergenceError(
             f"FK estimator: no pose for the measured leg lengths {np.round(r, 6)} m at "
