@@ -17,7 +17,16 @@ from gsp_drake.geometry import GspGeometry
 from gsp_drake.model.sdf import default_sdf_path, write_sdf
 from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
-from gsp_drake.study import cases, fk_report, fk_study, plots, replay, sweep, tables
+from gsp_drake.study import (
+    cases,
+    fk_report,
+    fk_study,
+    plots,
+    replay,
+    sweep,
+    tables,
+    workspace_report,
+)
 from gsp_drake.study.paper import CASES
 
 
@@ -156,6 +165,18 @@ def _sweep(args):
           f"diverged, {counts['failed']} failed) and the plots beside it")
 
 
+def _workspace(args):
+    with refusals():
+        geometry = GspGeometry.from_yaml(args.geometry) if args.geometry else \
+            GspGeometry.default()
+        files.writable_folder(args.out)
+        if not args.leg_stiffness > 0:
+            raise ValueError(f"--leg-stiffness must be positive, got {args.leg_stiffness}")
+    summary = workspace_report.write_outputs(geometry, args.out, args.leg_stiffness)
+    print(json.dumps({k: v for k, v in summary.items() if k != "grid"}, indent=1))
+    print(f"wrote {args.out}/workspace.json, workspace_slices.png, workspace.html")
+
+
 def _generate_model(args):
     with refusals():
         geometry = GspGeometry.from_yaml(args.geometry) if args.geometry else \
@@ -228,6 +249,13 @@ def build_parser():
                      help="an existing Dask scheduler (tcp://HOST:PORT) instead of a local "
                           "cluster")
     swp.set_defaults(run=_sweep)
+    wsp = sub.add_parser("workspace", help="a platform's workspace, dexterity, singularities, "
+                         "force and stiffness margins")
+    wsp.add_argument("--geometry", help="geometry YAML (default: Table 1)")
+    wsp.add_argument("--out", required=True)
+    wsp.add_argument("--leg-stiffness", type=_positive_float,
+                     default=workspace_report.LEG_STIFFNESS_N_PER_M, metavar="N_PER_M")
+    wsp.set_defaults(run=_workspace)
     gen = sub.add_parser("generate-model", help="write the SDF model generated from a geometry")
     gen.add_argument("--geometry", help="geometry YAML (default: models/gsp_table1.yaml)")
     gen.add_argument("--out", help="SDF path (default: models/gough_stewart.sdf)")

@@ -29,6 +29,12 @@ _SCALARS = (
     "leg_section_length",
     "max_leg_force",
 )
+# Design limits the workspace analysis respects; None (the Table 1 default): no limit.
+_OPTIONAL_LIMITS = (
+    "max_universal_angle_deg",  # the leg's deflection from its home direction at the base
+    "max_ball_angle_deg",  # the same at the platform, in the platform's frame
+    "min_leg_distance",  # m, between any two legs' axes (A_i to B_i)
+)
 
 
 def _geometry_file_schema():
@@ -84,6 +90,9 @@ class GspGeometry:
     leg_section_length: float = _table1_field("leg_section_length")
     stroke_limits: np.ndarray = _table1_field("stroke_limits")
     max_leg_force: float = _table1_field("max_leg_force")
+    max_universal_angle_deg: float | None = None
+    max_ball_angle_deg: float | None = None
+    min_leg_distance: float | None = None
 
     def __post_init__(self):
         for name, shape in _ARRAY_SHAPES.items():
@@ -109,7 +118,22 @@ class GspGeometry:
             object.__setattr__(self, name, value)
         self._validate()
 
+    def _check_limits(self):
+        for name in _OPTIONAL_LIMITS:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"GspGeometry.{name} must be a number or None, got "
+                                 f"{value!r}") from None
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"GspGeometry.{name} must be positive and finite, got {value}")
+            object.__setattr__(self, name, value)
+
     def _validate(self):
+        self._check_limits()
         if np.any(self.platform_inertia <= 0):
             raise ValueError(f"platform_inertia must be positive, got {self.platform_inertia}")
         if np.any(self.leg_section_inertia < 0):
@@ -123,6 +147,16 @@ class GspGeometry:
                              (self.platform_points, "platform_points")):
             if np.linalg.matrix_rank(points - points.mean(axis=0), tol=1e-6) < 2:
                 raise ValueError(f"{name} are collinear: the platform would be singular")
+        # The leg Jacobian at home (rows [u_i, b_i x u_i]; the kinematics layer has the general
+        # one): a platform that cannot resist some motion there is no platform to control.
+        home_legs = self.home_position + self.platform_points - self.base_points
+        u = home_legs / np.linalg.norm(home_legs, axis=1, keepdims=True)
+        sigma = np.linalg.svd(np.hstack([u, np.cross(self.platform_points, u)]),
+                              compute_uv=False)
+        if not sigma[-1] > 1e-9 * sigma[0]:
+            raise ValueError(f"the home pose is singular (leg Jacobian condition number "
+                             f"{sigma[0] / max(sigma[-1], 1e-300):.3g}): some platform motion "
+                             "changes no leg length there; move home_position or the joints")
         legs = self.home_leg_lengths
         if np.any(legs < low) or np.any(legs > high):
             raise ValueError(
@@ -175,7 +209,8 @@ class GspGeometry:
     def arrays(self):
         """Every field as a flat float array, in field order (for storing with a model)."""
         return np.concatenate(
-            [np.ravel(getattr(self, field.name)) for field in dataclasses.fields(self)]
+            [np.ravel(np.nan if getattr(self, field.name) is None else getattr(self, field.name))
+             for field in dataclasses.fields(self)]
         )
 
     def fingerprint(self):
@@ -185,7 +220,7 @@ class GspGeometry:
     def __eq__(self, other):
         if not isinstance(other, GspGeometry):
             return NotImplemented
-        return np.array_equal(self.arrays(), other.arrays())
+        return np.array_equal(self.arrays(), other.arrays(), equal_nan=True)
 
     def __hash__(self):
         return hash(self.fingerprint())

@@ -1,0 +1,238 @@
+"""Design figures of a platform (any ``GspGeometry``): what it can reach, where it is weak or
+singular, what forces and stiffness it offers. Vectorised over poses (numpy), so a million
+poses take about a second.
+
+Poses are p_BoPo_B and unit quaternions (w, x, y, z) of R_BP, as in ``poses``. The leg
+Jacobian J maps [v_BPo_B; ω_BP_B] to ṙ (rows [u_iᵀ, (R b_i × u_i)ᵀ]).
+"""
+
+import dataclasses
+
+import numpy as np
+from scipy.optimize import minimize
+
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.kinematics.poses import rpy_quaternion
+from gsp_drake.kinematics.rotations import (
+    quaternion_from_rotation_vector,
+    quaternion_multiply,
+    rotation_matrix,
+)
+
+SINGULAR_CONDITION = 1e3  # a condition number above this marks the singularity loci
+
+
+@dataclasses.dataclass
+class PoseKinematics:
+    """Leg lengths r (N, 6), unit leg vectors u (N, 6, 3), the platform joints' positions
+    relative to the platform origin ρ = R b (N, 6, 3) and the leg Jacobian J (N, 6, 6)."""
+
+    lengths: np.ndarray
+    directions: np.ndarray
+    arms: np.ndarray
+    jacobian: np.ndarray
+
+
+def pose_kinematics(geometry: GspGeometry, positions, quaternions) -> PoseKinematics:
+    """IK and the leg Jacobian of N poses in one vectorised pass."""
+    positions = np.asarray(positions, float).reshape(-1, 3)
+    R = rotation_matrix(np.asarray(quaternions, float).reshape(-1, 4))
+    arms = np.einsum("nij,kj->nki", R, geometry.platform_points)
+    legs = positions[:, None, :] + arms - geometry.base_points
+    lengths = np.sqrt(np.einsum("nki,nki->nk", legs, legs))
+    directions = legs / lengths[..., None]
+    jacobian = np.concatenate([directions, np.cross(arms, directions)], axis=-1)
+    return PoseKinematics(lengths, directions, arms, jacobian)
+
+
+def joint_deflections_deg(geometry: GspGeometry, kinematics: PoseKinematics, quaternions):
+    """(universal, ball) deflections (N, 6), deg: the angle between each leg and its home
+    direction, at the base (in the base frame) and at the platform (in the platform frame)."""
+    home_legs = geometry.home_position + geometry.platform_points - geometry.base_points
+    home = home_legs / np.linalg.norm(home_legs, axis=1, keepdims=True)
+    universal = np.degrees(np.arccos(np.clip(np.einsum("nki,ki->nk", kinematics.directions,
+                                                       home), -1, 1)))
+    R = rotation_matrix(np.asarray(quaternions, float).reshape(-1, 4))
+    in_platform = np.einsum("nji,nkj->nki", R, kinematics.directions)
+    ball = np.degrees(np.arccos(np.clip(np.einsum("nki,ki->nk", in_platform, home), -1, 1)))
+    return universal, ball
+
+
+def _segment_distances(geometry, kinematics, positions):
+    """The smallest distance between any two legs' axes (segments A_i B_i), (N,)."""
+    a = np.broadcast_to(geometry.base_points, kinematics.arms.shape)
+    b = np.asarray(positions, float).reshape(-1, 1, 3) + kinematics.arms
+    best = np.full(len(a), np.inf)
+    for i in range(6):
+        for j in range(i + 1, 6):
+            best = np.minimum(best, _segments(a[:, i], b[:, i], a[:, j], b[:, j]))
+    return best
+
+
+def _segments(p1, q1, p2, q2):
+    """Distance between segments p1q1 and p2q2, batched (clamped closest points)."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e = np.einsum("ni,ni->n", d1, d1), np.einsum("ni,ni->n", d2, d2)
+    f, c = np.einsum("ni,ni->n", d2, r), np.einsum("ni,ni->n", d1, r)
+    b = np.einsum("ni,ni->n", d1, d2)
+    denominator = a * e - b * b
+    s = np.where(denominator > 1e-12, np.clip((b * f - c * e) / np.where(
+        denominator > 1e-12, denominator, 1.0), 0, 1), 0.0)
+    t = np.clip((b * s + f) / e, 0, 1)
+    s = np.clip((b * t - c) / a, 0, 1)
+    gap = (p1 + d1 * s[:, None]) - (p2 + d2 * t[:, None])
+    return np.linalg.norm(gap, axis=1)
+
+
+def reachable(geometry: GspGeometry, positions, quaternions):
+    """Which poses the platform can take (bool (N,)): every leg within its stroke and, where
+    the geometry sets them, the joint deflection limits and the minimum leg distance."""
+    kinematics = pose_kinematics(geometry, positions, quaternions)
+    low, high = geometry.stroke_limits
+    ok = np.all((kinematics.lengths >= low) & (kinematics.lengths <= high), axis=1)
+    if geometry.max_universal_angle_deg is not None or geometry.max_ball_angle_deg is not None:
+        universal, ball = joint_deflections_deg(geometry, kinematics, quaternions)
+        if geometry.max_universal_angle_deg is not None:
+            ok &= np.all(universal <= geometry.max_universal_angle_deg, axis=1)
+        if geometry.max_ball_angle_deg is not None:
+            ok &= np.all(ball <= geometry.max_ball_angle_deg, axis=1)
+    if geometry.min_leg_distance is not None:
+        ok &= _segment_distances(geometry, kinematics, positions) >= geometry.min_leg_distance
+    return ok
+
+
+def condition_numbers(jacobian):
+    """2-norm condition numbers of J (N, 6, 6); inf where singular."""
+    sigma = np.linalg.svd(jacobian, compute_uv=False)
+    with np.errstate(divide="ignore"):
+        return np.where(sigma[:, -1] > 0, sigma[:, 0] / sigma[:, -1], np.inf)
+
+
+def _unit_vectors(count, rng):
+    d = rng.normal(size=(count, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def force_capacities(jacobian, max_leg_force, directions=None):
+    """(force N, moment N m) each pose (N,) can hold in every direction: with leg forces f,
+    the platform wrench is Jᵀ f, so a wrench w needs f = J⁻ᵀ w; the largest pure force (moment)
+    of magnitude α in direction d with every |f_i| <= f_max is f_max / max_i |J⁻ᵀ [d; 0]|_i,
+    and the capacity is its minimum over directions (``directions`` (M, 3), default 2000
+    random ones)."""
+    directions = _unit_vectors(2000, np.random.default_rng(0)) if directions is None else \
+        np.asarray(directions, float)
+    inverse_transpose = np.linalg.inv(jacobian).transpose(0, 2, 1)  # (N, 6, 6)
+    force = np.einsum("nij,mj->nmi", inverse_transpose[:, :, :3], directions)
+    moment = np.einsum("nij,mj->nmi", inverse_transpose[:, :, 3:], directions)
+    return (max_leg_force / np.abs(force).max(axis=2).max(axis=1),
+            max_leg_force / np.abs(moment).max(axis=2).max(axis=1))
+
+
+def stiffness_min_eigenvalues(jacobian, leg_stiffness):
+    """Smallest eigenvalue of the platform stiffness Jᵀ k J (N,), k the leg stiffness (N/m)."""
+    K = leg_stiffness * np.einsum("nki,nkj->nij", jacobian, jacobian)
+    return np.linalg.eigvalsh(K)[:, 0]
+
+
+@dataclasses.dataclass
+class SingularPose:
+    position: np.ndarray
+    quaternion: np.ndarray
+    distance: float  # |Δp| (m) + |Δθ| (rad) from the start
+    condition_number: float
+
+
+def nearest_singular_pose(geometry: GspGeometry, position, quaternion):
+    """The singular pose (σ_min(J) = 0) nearest to the given one in |Δp|² + |Δθ|² (a local
+    search, SLSQP from the given pose)."""
+    position = np.asarray(position, float)
+    quaternion = np.asarray(quaternion, float)
+
+    def pose(x):
+        q = quaternion_multiply(quaternion_from_rotation_vector(x[3:]), quaternion)
+        return position + x[:3], q
+
+    def sigma_min(x):
+        p, q = pose(x)
+        J = pose_kinematics(geometry, p, q).jacobian[0]
+        return np.linalg.svd(J, compute_uv=False)[-1]
+
+    scale = np.linalg.svd(pose_kinematics(geometry, position, quaternion).jacobian[0],
+                          compute_uv=False)[0]
+    result = minimize(lambda x: x @ x, np.full(6, 1e-3), method="SLSQP",
+                      constraints=[{"type": "eq", "fun": lambda x: sigma_min(x) / scale}],
+                      options={"maxiter": 200, "ftol": 1e-12})
+    p, q = pose(result.x)
+    J = pose_kinematics(geometry, p, q).jacobian
+    return SingularPose(p, q, float(np.linalg.norm(result.x[:3]) +
+                                    np.linalg.norm(result.x[3:])),
+                        float(condition_numbers(J)[0]))
+
+
+@dataclasses.dataclass
+class WorkspaceGrid:
+    """A grid of poses about the home pose and which are reachable."""
+
+    axes: list[np.ndarray]  # the grid values of each axis
+    reachable: np.ndarray  # bool, one axis per grid axis
+    cell_volume: float
+
+
+def translation_grid(geometry, half_extent=0.6, points=61):
+    """Translations about the home position at the home orientation (m)."""
+    axes = [np.linspace(-half_extent, half_extent, points)] * 3
+    tx, ty, tz = np.meshgrid(*axes, indexing="ij")
+    positions = geometry.home_position + np.stack([tx, ty, tz], -1).reshape(-1, 3)
+    quaternions = np.broadcast_to(geometry.home_quaternion, (len(positions), 4))
+    mask = reachable(geometry, positions, quaternions).reshape(tx.shape)
+    step = axes[0][1] - axes[0][0]
+    return WorkspaceGrid(axes, mask, step ** 3)
+
+
+def orientation_grid(geometry, max_angle_deg=60.0, points=41):
+    """Roll, pitch, yaw (rad) at the home position."""
+    axes = [np.radians(np.linspace(-max_angle_deg, max_angle_deg, points))] * 3
+    roll, pitch, yaw = np.meshgrid(*axes, indexing="ij")
+    quaternions = rpy_quaternion(roll.ravel(), pitch.ravel(), yaw.ravel())
+    positions = np.broadcast_to(geometry.home_position, (len(quaternions), 3))
+    mask = reachable(geometry, positions, quaternions).reshape(roll.shape)
+    step = axes[0][1] - axes[0][0]
+    return WorkspaceGrid(axes, mask, step ** 3)
+
+
+def largest_sphere_radius(grid: WorkspaceGrid):
+    """The radius about the grid's centre (home) within which every grid point is reachable
+    (to the grid's resolution; the grid's half extent if all of it is)."""
+    t = np.stack(np.meshgrid(*grid.axes, indexing="ij"), -1)
+    distance = np.linalg.norm(t, axis=-1)
+    outside = distance[~grid.reachable]
+    return float(outside.min()) if outside.size else float(grid.axes[0][-1])
+
+
+def largest_box_half_widths(grid: WorkspaceGrid):
+    """Half-widths of an axis-aligned box about the centre with every grid point in it
+    reachable: from the cube inside the largest sphere, each axis grown in turn by one cell
+    while the box stays reachable."""
+    n = len(grid.axes[0])
+    centre = n // 2
+    half = [0, 0, 0]
+    radius = largest_sphere_radius(grid)
+    step = grid.axes[0][1] - grid.axes[0][0]
+    start = int(radius / np.sqrt(3) / step)
+    half = [start] * 3
+
+    def box_ok(h):
+        slices = tuple(slice(centre - k, centre + k + 1) for k in h)
+        return bool(np.all(grid.reachable[slices]))
+
+    if not box_ok(half):
+        half = [0, 0, 0]
+    grown = True
+    while grown:
+        grown = False
+        for axis in range(3):
+            trial = list(half)
+            trial[axis] += 1
+            if centre + trial[axis] < n and box_ok(trial):
+                half, grown = trial, True
+    return [float(k * step) for k in half]

@@ -1,0 +1,147 @@
+"""``gsp-drake workspace``: a platform's design figures (``gsp_drake.kinematics.design``) as
+``workspace.json``, slice figures, condition-number maps with the singularity loci, and a 3D
+view of the reachable translations in Meshcat (offline HTML)."""
+
+import numpy as np
+
+from gsp_drake import files
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.kinematics import design
+from gsp_drake.kinematics.poses import rpy_quaternion
+
+LEG_STIFFNESS_N_PER_M = 1e6  # default leg stiffness (a 1 m hydraulic or ball-screw leg)
+
+
+def analyse(geometry: GspGeometry, leg_stiffness=LEG_STIFFNESS_N_PER_M, capacity_poses=4000,
+            seed=0):
+    """The figures of ``workspace.json`` and the grids the figures are drawn from."""
+    if not (np.isfinite(leg_stiffness) and leg_stiffness > 0):
+        raise ValueError(f"leg stiffness must be positive, got {leg_stiffness}")
+    translations = design.translation_grid(geometry)
+    orientations = design.orientation_grid(geometry)
+    home = design.pose_kinematics(geometry, geometry.home_position, geometry.home_quaternion)
+    # Forces and stiffness over the reachable workspace: reachable translations at the home
+    # orientation and reachable orientations at the home position, sampled.
+    rng = np.random.default_rng(seed)
+    t = np.stack(np.meshgrid(*translations.axes, indexing="ij"), -1)[translations.reachable]
+    a = np.stack(np.meshgrid(*orientations.axes, indexing="ij"), -1)[orientations.reachable]
+    t = t[rng.permutation(len(t))[:capacity_poses // 2]]
+    a = a[rng.permutation(len(a))[:capacity_poses // 2]]
+    positions = np.concatenate([geometry.home_position + t,
+                                np.broadcast_to(geometry.home_position, (len(a), 3))])
+    quaternions = np.concatenate([np.broadcast_to(geometry.home_quaternion, (len(t), 4)),
+                                  rpy_quaternion(a[:, 0], a[:, 1], a[:, 2])])
+    J = design.pose_kinematics(geometry, positions, quaternions).jacobian
+    force, moment = design.force_capacities(J, geometry.max_leg_force)
+    stiffness = design.stiffness_min_eigenvalues(J, leg_stiffness)
+    weakest = int(np.argmin(force))
+    singular = design.nearest_singular_pose(geometry, geometry.home_position,
+                                            geometry.home_quaternion)
+    summary = {
+        "translation_volume_m3": float(translations.reachable.sum() * translations.cell_volume),
+        "largest_sphere_radius_m": design.largest_sphere_radius(translations),
+        "largest_box_half_widths_m": design.largest_box_half_widths(translations),
+        "orientation_volume_rad3": float(orientations.reachable.sum() *
+                                         orientations.cell_volume),
+        "home_condition_number": float(design.condition_numbers(home.jacobian)[0]),
+        "min_force_capacity_N": float(force.min()),
+        "min_moment_capacity_Nm": float(moment.min()),
+        "weakest_force_pose": {"position_m": positions[weakest].tolist(),
+                               "quaternion_wxyz": quaternions[weakest].tolist()},
+        "min_stiffness_eigenvalue_N_per_m": float(stiffness.min()),
+        "max_leg_force_N": geometry.max_leg_force,
+        "leg_stiffness_N_per_m": float(leg_stiffness),
+        "nearest_singular_pose_to_home": {
+            "position_m": singular.position.tolist(),
+            "quaternion_wxyz": singular.quaternion.tolist(),
+            "distance": singular.distance, "condition_number": singular.condition_number},
+        "grid": {"translation_half_extent_m": float(translations.axes[0][-1]),
+                 "translation_points_per_axis": len(translations.axes[0]),
+                 "orientation_half_extent_deg": float(np.degrees(orientations.axes[0][-1])),
+                 "orientation_points_per_axis": len(orientations.axes[0]),
+                 "capacity_poses": int(len(J))},
+    }
+    return summary, translations, orientations
+
+
+def write_outputs(geometry, out, leg_stiffness=LEG_STIFFNESS_N_PER_M):
+    out = files.writable_folder(out)
+    summary, translations, orientations = analyse(geometry, leg_stiffness)
+    files.write_json(out / "workspace.json", summary)
+    _figures(geometry, translations, orientations, out)
+    _meshcat_view(geometry, translations, out / "workspace.html")
+    return summary
+
+
+def _slice_conditions(geometry, xs, ys, make_pose):
+    X, Y = np.meshgrid(xs, ys, indexing="xy")
+    positions, quaternions = make_pose(X.ravel(), Y.ravel())
+    J = design.pose_kinematics(geometry, positions, quaternions).jacobian
+    ok = design.reachable(geometry, positions, quaternions)
+    return design.condition_numbers(J).reshape(X.shape), ok.reshape(X.shape)
+
+
+def _figures(geometry, translations, orientations, out):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    home, q_home = geometry.home_position, geometry.home_quaternion
+    t = translations.axes[0]
+    a = orientations.axes[0]
+    slices = [
+        ("translation x-y (home z and orientation)", "x - x_home (m)",
+         "y - y_home (m)", t, t, lambda x, y: (home + np.stack([x, y, 0 * x], -1),
+                                             np.broadcast_to(q_home, (len(x), 4)))),
+        ("translation x-z (home orientation)", "x - x_home (m)", "z - z_home (m)", t, t,
+         lambda x, z: (home + np.stack([x, 0 * x, z], -1),
+                       np.broadcast_to(q_home, (len(x), 4)))),
+        ("roll-pitch (home position, yaw 0)", "roll (deg)", "pitch (deg)",
+         np.degrees(a), np.degrees(a), lambda r, p: (
+             np.broadcast_to(home, (len(r), 3)),
+             rpy_quaternion(np.radians(r), np.radians(p), 0 * r))),
+    ]
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8))
+    for ax, (title, xlabel, ylabel, xs, ys, make_pose) in zip(axes, slices):
+        condition, ok = _slice_conditions(geometry, xs, ys, make_pose)
+        shown = np.where(ok, np.log10(np.minimum(condition, 1e6)), np.nan)
+        image = ax.pcolormesh(xs, ys, shown, cmap="viridis", shading="auto",
+                              vmin=np.nanmin(shown), vmax=np.nanmax(shown))
+        ax.contour(xs, ys, ok.astype(float), levels=[0.5], colors="k", linewidths=1.0)
+        singular = np.log10(np.minimum(condition, 1e12))
+        if np.nanmax(singular) > np.log10(design.SINGULAR_CONDITION):
+            ax.contour(xs, ys, singular, levels=[np.log10(design.SINGULAR_CONDITION)],
+                       colors="r", linewidths=1.2, linestyles="--")
+        ax.plot(0, 0, "w+", ms=10)
+        ax.set(title=title, xlabel=xlabel, ylabel=ylabel, aspect="equal")
+        fig.colorbar(image, ax=ax, label="log10 condition number (reachable)")
+    fig.suptitle("Reachable workspace (black: its boundary) and dexterity; red dashed: "
+                 f"condition number {design.SINGULAR_CONDITION:g} (singularity loci)")
+    fig.tight_layout()
+    files.save_figure(fig, out / "workspace_slices.png", dpi=110)
+    plt.close(fig)
+
+
+def _meshcat_view(geometry, translations, path):
+    from pydrake.geometry import Meshcat, Rgba
+    from pydrake.perception import BaseField, Fields, PointCloud
+
+    t = np.stack(np.meshgrid(*translations.axes, indexing="ij"), -1)[translations.reachable]
+    # The boundary shell is what the eye reads: keep points with an unreachable neighbour.
+    mask = translations.reachable
+    padded = np.pad(mask, 1, constant_values=False)
+    inner = np.ones_like(mask)
+    for axis in range(3):
+        for shift in (-1, 1):
+            inner &= np.roll(padded, shift, axis=axis)[1:-1, 1:-1, 1:-1]
+    shell = np.stack(np.meshgrid(*translations.axes, indexing="ij"), -1)[mask & ~inner]
+    points = geometry.home_position + (shell if len(shell) else t)
+    cloud = PointCloud(len(points), Fields(BaseField.kXYZs))
+    cloud.mutable_xyzs()[:] = points.T
+    meshcat = Meshcat()
+    meshcat.SetObject("/workspace/translations", cloud, point_size=0.01,
+                      rgba=Rgba(0.1, 0.45, 0.9, 1.0))
+    home = np.asarray(geometry.home_position)
+    meshcat.SetCameraPose(camera_in_world=home + [0.8, -0.7, 0.35], target_in_world=home)
+    files.write_text(path, meshcat.StaticHtml())
