@@ -119,3 +119,23 @@ def test_the_workspace_command_on_a_users_yaml_geometry(tmp_path, other_geometry
     assert mine["translation_volume_m3"] != pytest.approx(
         table1.reachable.sum() * table1.cell_volume, rel=0.05)  # another platform, another space
     assert mine["home_condition_number"] > 1
+
+
+def test_an_orthogonal_platform_against_its_closed_form():
+    """Legs in pairs along x, y and z, attached at ±d on the platform's other axes: the
+    translational and rotational parts decouple, JᵀJ = diag(2, 2, 2, 2d², 2d², 2d²), so the
+    condition number is 1/d (d < 1) and the stiffness's smallest eigenvalue 2 k d²."""
+    d, length = 0.5, 1.0
+    home = np.array([0.0, 0.0, 1.0])
+    directions = np.array([[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1]],
+                          float)
+    platform = np.array([[0, d, 0], [0, -d, 0], [0, 0, d], [0, 0, -d], [d, 0, 0], [-d, 0, 0]])
+    base = home + platform - length * directions
+    geometry = GspGeometry(base_points=base, platform_points=platform, home_position=home,
+                           stroke_limits=[0.8, 1.3])
+    J = design.pose_kinematics(geometry, home, geometry.home_quaternion).jacobian
+    np.testing.assert_allclose(J[0].T @ J[0], np.diag([2, 2, 2, 2 * d * d, 2 * d * d,
+                                                       2 * d * d]), atol=1e-12)
+    assert design.condition_numbers(J)[0] == pytest.approx(1 / d, rel=1e-12)
+    k = 3e5
+    assert design.stiffness_min_eigenvalues(J, k)[0] == pytest.approx(2 * k * d * d, rel=1e-12)
