@@ -260,17 +260,23 @@ def plot_run(signals, out_path, title):
     fig, ax = plt.subplots(1, 3, figsize=(14, 4.2))
     t = signals["time"]
     e2, forces = _e2(signals), _forces(signals)
+    low_band, high_band = _rolling_extremes(forces.min(axis=1), forces.max(axis=1), t)
+    ax[2].fill_between(t, low_band, high_band, color="0.85", lw=0)
+    mean_forces = moving_average(forces, t, FORCE_SMOOTHING_S)
     for leg in range(6):
         color = LEG_COLORS[leg]
         ax[0].plot(t, 1e3 * _e1(signals)[:, leg], lw=1.0, color=color, label=f"leg {leg + 1}")
         ax[1].plot(t, e2[:, leg], lw=0.3, alpha=0.25, color=color)
         ax[1].plot(t, moving_average(e2[:, leg], t), lw=1.1, color=color)
-        ax[2].plot(t, forces[:, leg], lw=0.3, alpha=0.25, color=color)
-        ax[2].plot(t, moving_average(forces[:, leg], t), lw=1.1, color=color)
+        ax[2].plot(t, mean_forces[:, leg], lw=1.1, color=color)
+    low, high = np.percentile(mean_forces, [0.5, 99.5]) if len(t) else (0.0, 1.0)
+    pad = 0.15 * (high - low) + 1.0
+    ax[2].set_ylim(low - pad, high + pad)
     ax[0].set(title="tracking error", xlabel="t (s)", ylabel="e1 (mm)")
     ax[1].set(title=f"velocity error (light raw, {1e3 * SMOOTHING_S:.0f} ms mean)",
               xlabel="t (s)", ylabel="e2 (m/s)")
-    ax[2].set(title=f"leg forces (light raw, {1e3 * SMOOTHING_S:.0f} ms mean)",
+    ax[2].set(title=f"leg forces, {1e3 * FORCE_SMOOTHING_S:.0f} ms means\n(grey: raw, within "
+              f"[{forces.min():.0f}, {forces.max():.0f}] N)" if len(t) else "leg forces",
               xlabel="t (s)", ylabel="f (N)")
     for a in ax:
         a.grid(True, lw=0.3)
