@@ -11,6 +11,8 @@ import math
 import numpy as np
 from numba import njit
 
+from gsp_drake.kinematics.rotations import rotation_matrix_of
+
 
 @njit(cache=True)
 def _evaluate(Q, rho, c, J, F):
@@ -203,11 +205,7 @@ def leg_jacobian_condition(pose, base, platform):
     at most 6 times it) and the norm that bounds how far leg-length errors move the pose,
     |δ[p; θ]| ≤ ‖J⁻¹‖ |δr|. Gauss-Jordan with partial pivoting on the 6 x 6 (no LAPACK call:
     about a microsecond). inf where J is singular."""
-    w, x, y, z = pose[3], pose[4], pose[5], pose[6]
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    R = rotation_matrix_of(pose[3], pose[4], pose[5], pose[6])
     A = np.zeros((6, 12))
     norm_j = 0.0
     for i in range(6):

@@ -2,6 +2,7 @@
 leading axes."""
 
 import numpy as np
+from numba import njit
 
 
 def quaternion_multiply(p, q):
@@ -35,6 +36,17 @@ def rotation_matrix(q):
         ],
         axis=-2,
     )
+
+
+@njit(cache=True)
+def rotation_matrix_of(w, x, y, z):
+    """R (3, 3) of one unit quaternion, compiled: the form ``rotation_matrix`` batches, for the
+    small kernels of the loop."""
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R
 
 
 def quaternion_from_rotation_vector(v):

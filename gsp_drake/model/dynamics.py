@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 from pydrake.systems.framework import DiagramBuilder
 
+from gsp_drake.kinematics.rotations import rotation_matrix_of
 from gsp_drake.model.plant import add_gsp
 
 
@@ -40,10 +41,7 @@ def _jacobian_kernel(p, quat, R_BF, base, platform, universal_v, prismatic_v, om
     Leg i: a_i + r_i u_i, with ω_L = θ̇1 x_F + θ̇2 y_M (y_M = R_BF Rx(θ1) e_y), so the columns
     are r (x_F x u), r (y_M x u) and u. Platform: p + R b_i, columns -[R b_i]x (ω) and I (v).
     """
-    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    R = rotation_matrix_of(quat[0], quat[1], quat[2], quat[3])
     u = np.empty((6, 3))
     r = np.empty(6)
     theta = np.empty((6, 2))
@@ -221,11 +219,7 @@ def leg_space_kernel(p, quat, r_dot, base, platform, platform_inertia, platform_
     ü_i = (a_Bi - 2 ṙ_i u̇_i) / r_i. Then A = Σ J_bᵀ M_b J_b, B ṙ = Σ J_bᵀ (M_b a_b + ω × I ω)
     and C = -Σ J_bᵀ m_b g over the platform and the twelve sections.
     """
-    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    R = rotation_matrix_of(quat[0], quat[1], quat[2], quat[3])
     rho = np.empty((6, 3))
     u = np.empty((6, 3))
     r = np.empty(6)

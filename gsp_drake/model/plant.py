@@ -22,6 +22,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import leg_vectors
+from gsp_drake.kinematics.rotations import rotation_matrix_of
 from gsp_drake.model.sdf import default_sdf_path, leg_frame_rotations, make_sdf
 
 __all__ = ["TIME_STEP", "GspPlant", "add_gsp", "loop_closure_gaps_from_positions",
@@ -40,9 +41,7 @@ def loop_closure_gaps_from_positions(q, R_BL, base_points, platform_points, r_ho
     qw, qx, qy, qz = (q[platform_q[0]], q[platform_q[1]], q[platform_q[2]], q[platform_q[3]])
     norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
-    R = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
-                  [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
-                  [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])
+    R = rotation_matrix_of(qw, qx, qy, qz)
     p = np.array([q[platform_q[4]], q[platform_q[5]], q[platform_q[6]]])
     gaps = np.empty(6)
     for i in range(6):

@@ -3,6 +3,7 @@ FK estimate's frame, a camera that frames the platform) and, for a live view, a 
 moves them during a run."""
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.geometry import Cylinder, Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
@@ -13,11 +14,8 @@ ESTIMATE = "/fk_estimate"
 
 def pose_transform(vector):
     """RigidTransform of (p, quaternion w-x-y-z)."""
-    w, x, y, z = np.asarray(vector[3:], float) / np.linalg.norm(vector[3:])
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    return RigidTransform(RotationMatrix(R), np.asarray(vector[:3], float))
+    q = np.asarray(vector[3:], float)
+    return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(vector[:3], float))
 
 
 def add_scene_extras(meshcat: Meshcat, geometry, with_estimate=True):

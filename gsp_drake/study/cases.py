@@ -6,8 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from gsp_drake import files
-from gsp_drake.kinematics import lm_kernels
-from gsp_drake.kinematics.rotations import rotation_matrix
+from gsp_drake.kinematics import design, lm_kernels
 from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
 from gsp_drake.simulation.scenarios import load_scenario
 from gsp_drake.study.metrics import limit_events, tracking_metrics
@@ -22,24 +21,19 @@ def platform_pose_from_state(gsp, states):
 def design_margins(gsp, states, lengths):
     """What a designer checks along a run, per leg: the smallest stroke margin (m; negative:
     past a limit), the largest universal-joint and ball-joint deflections from their home
-    directions (deg), and the largest leg-Jacobian (Frobenius) condition number met."""
-    low, high = gsp.geometry.stroke_limits
+    directions (deg) at the plant's poses, and the largest leg-Jacobian (Frobenius) condition
+    number met."""
+    geometry = gsp.geometry
+    low, high = geometry.stroke_limits
     margin = np.minimum(lengths - low, high - lengths).min(axis=0)
-    theta = states[:, gsp.universal_position_indices]  # (N, 6, 2)
-    t1, t2 = theta[..., 0], theta[..., 1]
-    universal = np.degrees(np.arccos(np.clip(np.cos(t1) * np.cos(t2), -1.0, 1.0)))
-    # The leg's direction in the universal frame F (= the home leg frame), to the world, to P.
-    u_F = np.stack([np.sin(t2), -np.sin(t1) * np.cos(t2), np.cos(t1) * np.cos(t2)], axis=-1)
-    u_W = np.einsum("kij,nkj->nki", gsp.R_BL, u_F)
-    quaternion = states[:, gsp.platform_position_indices[:4]]
-    R = rotation_matrix(quaternion / np.linalg.norm(quaternion, axis=1, keepdims=True))
-    u_P = np.einsum("nji,nkj->nki", R, u_W)  # Rᵀ u
-    ball = np.degrees(np.arccos(np.clip(np.einsum("nki,ki->nk", u_P, gsp.R_BL[:, :, 2]),
-                                        -1.0, 1.0)))
-    poses = np.hstack([states[:, gsp.platform_position_indices[4:]], quaternion])
+    position, quaternion = platform_pose_from_state(gsp, states)
+    quaternion = quaternion / np.linalg.norm(quaternion, axis=1, keepdims=True)
+    kinematics = design.pose_kinematics(geometry, position, quaternion)
+    universal, ball = design.joint_deflections_deg(geometry, kinematics, quaternion)
     condition, _ = lm_kernels.leg_jacobian_conditions(
-        np.ascontiguousarray(poses), np.ascontiguousarray(gsp.geometry.base_points),
-        np.ascontiguousarray(gsp.geometry.platform_points))
+        np.ascontiguousarray(np.hstack([position, quaternion])),
+        np.ascontiguousarray(geometry.base_points),
+        np.ascontiguousarray(geometry.platform_points))
     return {"min_stroke_margin_m": margin.tolist(),
             "max_universal_angle_deg": universal.max(axis=0).tolist(),
             "max_ball_angle_deg": ball.max(axis=0).tolist(),
