@@ -9,8 +9,8 @@ import gsp_drake
 
 PACKAGE = Path(gsp_drake.__file__).resolve().parent
 # Bottom to top; the README's "Layout" section states the same rule.
-LAYERS = ["errors", "files", "resources", "jacobian", "geometry", "kinematics", "model", "control",
-          "simulation", "study", "cli"]
+LAYERS = ["lcmtypes", "errors", "files", "resources", "jacobian", "geometry", "kinematics", "model",
+          "control", "simulation", "study", "hardware", "cli"]
 
 
 def _module_name(path):

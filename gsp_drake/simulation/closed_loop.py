@@ -31,7 +31,7 @@ from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.model.plant import GspPlant
 from gsp_drake.simulation.controller_stack import ControllerStack, add_controller_stack
-from gsp_drake.simulation.desired_trajectory import DesiredSamples
+from gsp_drake.simulation.desired_trajectory import PORTS, DesiredSamples
 from gsp_drake.simulation.disturbance import PlatformDisturbance
 from gsp_drake.simulation.drives import DriveParameters, apply_drive_parameters, resolve_drives
 from gsp_drake.simulation.dynamics_model import LegSpaceDynamicsSystem
@@ -114,13 +114,7 @@ class ClosedLoop:
         generator seeded by the scenario's ``random_seed`` and the scenario's values applied
         (the mass mismatch, the drives' reflected inertia and viscous friction). A raw
         ``diagram.CreateDefaultContext()`` has the nominal plant and ideal legs."""
-        context = self.diagram.CreateDefaultContext()
-        self.diagram.SetRandomContext(context, RandomGenerator(self.scenario.random_seed))
-        self.set_mass_scale(context, self.scenario.uncertainty.mass_scale)
-        if self.station.drives is not None:  # reflected inertia and viscous friction
-            apply_drive_parameters(self.gsp, self.gsp.plant.GetMyMutableContextFromRoot(
-                context), self.station.drives.params)
-        return context
+        return station_context(self.diagram, self.station, self.scenario)
 
     def apply(self, root_context: Context, values: dict) -> Context:
         """Sets the values a Context holds, by dotted key (``uncertainty.mass_scale``,
@@ -149,31 +143,43 @@ class ClosedLoop:
         in ``root_context`` (each body keeps its unit inertia, so this equals a plant built
         with those masses to the last bit). ValueError outside the range a scenario's
         ``uncertainty.mass_scale`` may take, (0, MAX_MASS_SCALE]."""
-        def bad(why):
-            shown = scale.item() if isinstance(scale, np.generic) else scale
-            raise ValueError(f"ClosedLoop.set_mass_scale: scale = {shown!r}: {why}")
-
-        if isinstance(scale, bool) or not isinstance(
-                scale, (int, float, np.integer, np.floating)) or not np.isfinite(scale):
-            bad("must be a finite number")
-        if not 0 < scale <= MAX_MASS_SCALE:
-            bad(f"must be in (0, {MAX_MASS_SCALE:g}]")
-        plant_context = self.gsp.plant.GetMyMutableContextFromRoot(root_context)
-        for body, nominal in zip(self._bodies(), self._nominal_masses()):
-            M = body.default_spatial_inertia()
-            body.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia(
-                _scaled(nominal, scale), M.get_com(), M.get_unit_inertia()))
-
-    def _bodies(self):
-        return [self.gsp.platform, *self.gsp.lower, *self.gsp.upper]
-
-    def _nominal_masses(self):
-        return [body.default_mass() for body in self._bodies()]
+        set_mass_scale(self.gsp, root_context, scale)
 
     def mass_scale(self, root_context: Context) -> float:
         """The simulated platform's mass over the nominal one, as held in ``root_context``."""
         plant_context = self.gsp.plant.GetMyContextFromRoot(root_context)
         return self.gsp.platform.get_mass(plant_context) / self.gsp.platform.default_mass()
+
+
+def station_context(diagram: Diagram, station: Station, scenario: ScenarioConfig) -> Context:
+    """A new Context of ``diagram`` (which holds ``station``) for ``scenario``'s run: its
+    random generator seeded by the scenario's ``random_seed``, the mass mismatch and the
+    drives' reflected inertia and viscous friction set."""
+    context = diagram.CreateDefaultContext()
+    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
+    set_mass_scale(station.gsp, context, scenario.uncertainty.mass_scale)
+    if station.drives is not None:  # reflected inertia and viscous friction
+        apply_drive_parameters(station.gsp, station.gsp.plant.GetMyMutableContextFromRoot(
+            context), station.drives.params)
+    return context
+
+
+def set_mass_scale(gsp: GspPlant, root_context: Context, scale: float):
+    """``ClosedLoop.set_mass_scale`` for the plant ``gsp`` in ``root_context``."""
+    def bad(why):
+        shown = scale.item() if isinstance(scale, np.generic) else scale
+        raise ValueError(f"ClosedLoop.set_mass_scale: scale = {shown!r}: {why}")
+
+    if isinstance(scale, bool) or not isinstance(
+            scale, (int, float, np.integer, np.floating)) or not np.isfinite(scale):
+        bad("must be a finite number")
+    if not 0 < scale <= MAX_MASS_SCALE:
+        bad(f"must be in (0, {MAX_MASS_SCALE:g}]")
+    plant_context = gsp.plant.GetMyMutableContextFromRoot(root_context)
+    for body in [gsp.platform, *gsp.lower, *gsp.upper]:
+        M = body.default_spatial_inertia()
+        body.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia(
+            _scaled(body.default_mass(), scale), M.get_com(), M.get_unit_inertia()))
 
 
 def _scaled(mass, scale):
@@ -197,6 +203,31 @@ def check_within_stroke(desired: DesiredSamples, geometry: GspGeometry,
         raise ValueError(f"scenario {scenario.name}: the desired leg lengths leave the stroke "
                          f"{geometry.stroke_limits} m at t = {desired.time[k]:.3f} s "
                          f"({np.round(r[k], 4)} m)")
+
+
+def _check_desired(desired, scenario):
+    """Given desired samples, cut to the run's steps and one beyond; ValueError if they are
+    fewer or not on the scenario's grid k · time_step."""
+    if not isinstance(desired, DesiredSamples):
+        raise ValueError(f"desired must be DesiredSamples, got {type(desired).__name__}")
+    needed, h = run_steps(scenario) + 2, scenario.time_step
+    time = np.asarray(desired.time, dtype=float)
+    if len(time) < needed:
+        raise ValueError(f"scenario {scenario.name}: desired samples cover {len(time)} steps; "
+                         f"the run needs {needed} ({scenario.duration:g} s at {h:g} s and one "
+                         "step beyond)")
+    grid = np.arange(needed) * h
+    if not np.allclose(time[:needed], grid, rtol=0.0, atol=1e-9 * max(1.0, grid[-1])):
+        raise ValueError(f"scenario {scenario.name}: desired samples must be at t_k = k * "
+                         f"{h:g} s from 0, got t = {time[0]:g}, {time[1]:g} ...")
+    values = {}
+    for name, size in PORTS:
+        value = np.asarray(getattr(desired, name), dtype=float)
+        if value.shape != (len(time), size) or not np.all(np.isfinite(value[:needed])):
+            raise ValueError(f"desired.{name} must be finite ({len(time)}, {size}), got shape "
+                             f"{value.shape}")
+        values[name] = value[:needed]
+    return DesiredSamples(time=grid, **values)
 
 
 def _resolve_controller(scenario, controller):
@@ -223,7 +254,8 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
                       with_estimator: bool | None = None, meshcat: Meshcat | None = None,
                       drives=None,
                       prebuild: Callable[[DiagramBuilder, ClosedLoopHandles],
-                                         OutputPort | None] | None = None) -> ClosedLoop:
+                                         OutputPort | None] | None = None,
+                      desired: DesiredSamples | None = None) -> ClosedLoop:
     """The Diagram of ``scenario`` with ``controller`` (a name or ``module:Class``, a
     ``LegController``, or None for the scenario's own).
 
@@ -236,6 +268,9 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
     FK estimate as a frame. ``prebuild(builder, handles)`` adds a user's own systems before
     the Diagram is built; it returns the port that drives the station's
     ``leg_force_command`` (e.g. a filter's output), or None for the controller's own.
+    ``desired``: the desired samples instead of the scenario's trajectory (a cueing filter's
+    poses, ``DesiredSamples.from_poses``): at every step of the run and one beyond, on the
+    grid k · ``time_step`` (checked, and against the stroke, as the scenario's).
     """
     controller, name = _resolve_controller(scenario, controller)
     geometry = geometry or scenario.load_geometry()
@@ -244,8 +279,11 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
     elif controller.uses_model and not with_estimator:
         raise ValueError(f"{name} uses the dynamics model: it needs the FK estimator")
     # One step past the end: the Simulator evaluates the last step's outputs at t_end.
-    desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory),
-                                      scenario.time_step, run_steps(scenario) + 1)
+    if desired is None:
+        desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory),
+                                          scenario.time_step, run_steps(scenario) + 1)
+    else:
+        desired = _check_desired(desired, scenario)
     check_within_stroke(desired, plant_geometry or geometry, scenario)
     if drives is None:
         drives = scenario_drives(scenario)
@@ -276,9 +314,23 @@ def scenario_drives(scenario: ScenarioConfig) -> DriveParameters | None:
 def _add_loggers(builder, scenario, station, stack):
     """Loggers of what the run computes; what is known beforehand (the desired samples, the
     disturbance) or follows from the state (the leg encoders) is added by ``simulate``."""
+    extra = {}
+    if stack.estimator is not None:
+        extra = {"pose_estimate": stack.port("pose_estimate"),
+                 "fk_status": stack.port("fk_status")}
+    return add_station_loggers(builder, scenario, station,
+                               leg_forces=stack.port("leg_force_command"), extra=extra)
+
+
+def add_station_loggers(builder: DiagramBuilder, scenario: ScenarioConfig, station: Station, *,
+                        leg_forces: OutputPort, extra: dict | None = None
+                        ) -> dict[str, VectorLogSink]:
+    """A logger per signal of the station that ``collect_signals`` and the run's metrics
+    read (``leg_forces``: the port of the commanded forces), plus ``extra`` (name: port), each
+    sampled every step."""
     logged = {
         "plant_state": station.port("plant_state"),
-        "leg_forces": stack.port("leg_force_command"),
+        "leg_forces": leg_forces,
         "loop_closure_gaps": station.port("loop_closure_gaps"),
     }
     if station.sensor_faults is not None or np.any(station.geometry.leg_reading_offsets):
@@ -288,9 +340,7 @@ def _add_loggers(builder, scenario, station, stack):
     if station.drives is not None:
         logged["drive_currents"] = station.port("drive_currents")
         logged["status"] = station.port("status")
-    if stack.estimator is not None:
-        logged["pose_estimate"] = stack.port("pose_estimate")
-        logged["fk_status"] = stack.port("fk_status")
+    logged.update(extra or {})
     h = scenario.time_step
     return {key: LogVectorOutput(port, builder, publish_period=h)
             for key, port in logged.items()}

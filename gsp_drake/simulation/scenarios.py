@@ -106,6 +106,36 @@ class ControllerConfig:
     parameters: dict = dataclasses.field(default_factory=dict)
 
 
+DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"  # LCM's default group, kept on the host
+
+
+@dataclasses.dataclass
+class HardwareLinkConfig:
+    """The station-controller link over LCM (``gsp-drake hardware-sim`` / ``control``).
+
+    - ``command_expire`` (s): a command older than this (station time minus the answered
+      status's time) is not applied: the drives hold the platform instead;
+    - ``status_expire`` (s): the controller counts a status that arrives later than this
+      behind the earliest-arriving one (its transport delay over the best seen);
+    - ``status_fault_limit``: that many late or missing statuses in a row make the controller
+      send ``hold`` and stop (exit 1);
+    - ``status_timeout`` (s): no status for this long ends the controller (exit 1), and a
+      station waits that long for a controller's first command before it holds and counts;
+    - ``hold_stiffness`` (N/m), ``hold_damping`` (N s/m): the drives' own position loop that
+      holds the platform where it was (each leg: the last applied force, plus stiffness times
+      the length error, minus damping times the velocity). The defaults are a stiff loop for
+      Table 1's 1.5 kg platform at 1 kHz: k h^2 / m_leg ~ 0.06, c h / m_leg ~ 0.3 (stable with
+      margin), a 3 N leg load moving it 0.15 mm.
+    """
+
+    command_expire: float = 0.005
+    status_expire: float = 0.005
+    status_fault_limit: int = 20
+    status_timeout: float = 1.0
+    hold_stiffness: float = 2.0e4
+    hold_damping: float = 100.0
+
+
 def _plant_config():
     return MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap")
 
@@ -145,6 +175,9 @@ class ScenarioConfig:
     random_seed: int = 0
     # The legs' drives: ideal force sources (the paper's) or electric (simulation.drives).
     drives: DriveConfig = dataclasses.field(default_factory=DriveConfig)
+    # The LCM bus of hardware-sim and control (LCM is unauthenticated: keep ttl=0, the host).
+    lcm_url: str = DEFAULT_LCM_URL
+    hardware: HardwareLinkConfig = dataclasses.field(default_factory=HardwareLinkConfig)
     name: str = ""
 
     def validate(self):
@@ -217,6 +250,19 @@ class ScenarioConfig:
             self.drives.validate()
         except ValueError as error:
             raise ValueError(f"scenario {self.name}: {error}") from None
+        if not isinstance(self.lcm_url, str) or "://" not in self.lcm_url:
+            bad("lcm_url", self.lcm_url, "must be an LCM URL such as "
+                f"{DEFAULT_LCM_URL} or memq://")
+        link = self.hardware
+        number("hardware.command_expire", link.command_expire, 0.0, 10.0, low_open=True)
+        number("hardware.status_expire", link.status_expire, 0.0, 10.0, low_open=True)
+        number("hardware.status_timeout", link.status_timeout, 0.0, 600.0, low_open=True)
+        if isinstance(link.status_fault_limit, bool) or \
+                not isinstance(link.status_fault_limit, int) or link.status_fault_limit < 1:
+            bad("hardware.status_fault_limit", link.status_fault_limit,
+                "must be a positive integer")
+        number("hardware.hold_stiffness", link.hold_stiffness, 0.0, 1e9)
+        number("hardware.hold_damping", link.hold_damping, 0.0, 1e9)
         if self.controller is not None and not isinstance(self.controller, ControllerConfig):
             bad("controller", self.controller, "must be {name: ..., parameters: {...}}")
         if self.geometry is not None and not isinstance(self.geometry, (str, dict)):

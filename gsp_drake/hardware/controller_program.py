@@ -1,0 +1,239 @@
+"""``gsp-drake control``: the controller stack alone (desired trajectory, FK estimator, model,
+controller), stepped by each ``lcmt_gsp_status`` it receives and answering it with an
+``lcmt_gsp_command`` (Drake's LcmDrivenLoop pattern: the time is the status's).
+
+Per status k (station time t_k = k h): the stack's inputs are set to its readings; the
+stack's own updates of t_(k-1) run (its discrete state: integrators, the FK warm start),
+which in the direct closed loop read the legs of t_k too (there Drake steps the plant, an
+unrestricted update, before the discrete updates of the same time); Drake's Simulator
+advances the stack to t_k; the command is evaluated and published. A repeated status is
+answered again with the same command; an older one, a malformed one or one of another type
+is counted and not stepped on. Statuses that arrive late (more than ``status_expire`` behind
+the best transport delay seen) or are missing (a gap in the sequence numbers) are counted;
+``status_fault_limit`` of them in a row, or no status for ``status_timeout``, make the
+controller send ``hold`` and stop with a reason.
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from gsp_drake.control.base import LegController
+from gsp_drake.hardware.timing import Timing, timing_from
+from gsp_drake.kinematics.trajectories import PoseTrajectory
+from gsp_drake.lcmtypes import lcmt_gsp_status
+from gsp_drake.simulation.closed_loop import run_steps
+from gsp_drake.simulation.controller_stack import add_controller_stack
+from gsp_drake.simulation.desired_trajectory import DesiredSamples
+from gsp_drake.simulation.lcm_link import (
+    COMMAND_CHANNEL,
+    MODE_HOLD,
+    MODE_RUN,
+    STATUS_CHANNEL,
+    decode_status,
+    encode_command,
+)
+from gsp_drake.simulation.scenarios import ScenarioConfig
+from gsp_drake.study.metrics import tracking_metrics
+
+
+class LinkLostError(Exception):
+    """The controller stopped: the link to its station broke (one line: why)."""
+
+
+@dataclasses.dataclass
+class ControllerRecord:
+    """What the controller saw and did, one row per answered status."""
+
+    time: np.ndarray
+    sequence: np.ndarray
+    leg_lengths: np.ndarray
+    leg_velocities: np.ndarray
+    leg_forces: np.ndarray
+    desired_leg_lengths: np.ndarray
+    latency_s: np.ndarray
+    fault_bits: np.ndarray
+
+
+class ControllerNode:
+    """The controller stack of ``scenario`` with ``controller`` behind the LCM link ``lcm``.
+    ``handle(data, received)`` answers one status (bytes, the wall time it arrived);
+    ``poll(timeout_ms)`` delivers and answers what has arrived. ``realtime``: statuses come
+    paced at real time, so one that arrives late is counted (stepped in lockstep, none is)."""
+
+    def __init__(self, scenario: ScenarioConfig, controller: LegController, *, lcm: DrakeLcm,
+                 controller_name: str = "", realtime: bool = True):
+        self.scenario = scenario
+        self.controller_name = controller_name or type(controller).__name__
+        self.lcm = lcm
+        self.period = scenario.time_step
+        geometry = scenario.load_geometry()
+        self.desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory),
+                                               self.period, run_steps(scenario) + 1)
+        builder = DiagramBuilder()
+        self.stack = add_controller_stack(builder, scenario, controller, geometry=geometry,
+                                          desired=self.desired,
+                                          with_estimator=controller.uses_model)
+        for name in ("leg_lengths", "leg_velocities"):
+            builder.ExportInput(self.stack.port(name), name)
+        builder.ExportOutput(self.stack.port("leg_force_command"), "leg_force_command")
+        self.diagram = builder.Build()
+        self.diagram.set_name(f"controller_node_{scenario.name}")
+        self.context = self.diagram.CreateDefaultContext()
+        self.simulator = Simulator(self.diagram, self.context)
+        self._lengths = self.diagram.GetInputPort("leg_lengths")
+        self._velocities = self.diagram.GetInputPort("leg_velocities")
+        self._forces = self.diagram.GetOutputPort("leg_force_command")
+        self._inbox: list[tuple[bytes, float]] = []
+        self._subscription = lcm.Subscribe(STATUS_CHANNEL, self._on_status)
+        link = scenario.hardware
+        self._expire = link.status_expire if realtime else np.inf
+        self._fault_limit = link.status_fault_limit
+        capacity = run_steps(scenario) + 2
+        self._rows = 0
+        self.record = ControllerRecord(
+            time=np.zeros(capacity), sequence=np.zeros(capacity, dtype=np.int64),
+            leg_lengths=np.zeros((capacity, 6)), leg_velocities=np.zeros((capacity, 6)),
+            leg_forces=np.zeros((capacity, 6)), desired_leg_lengths=np.zeros((capacity, 6)),
+            latency_s=np.zeros(capacity), fault_bits=np.zeros(capacity, dtype=np.int64))
+        self.last_sequence = -1
+        self._last_command = b""
+        self._best_delay = np.inf
+        self._first_utime = None
+        self.counts = {"statuses": 0, "repeated": 0, "older": 0, "refused": 0, "late": 0,
+                       "missed": 0}
+        self._faults_in_row = 0
+        self.station_stopping = False
+        self.last_received = None
+
+    def _on_status(self, data):
+        self._inbox.append((data, time.perf_counter()))
+
+    def poll(self, timeout_ms: int = 0) -> int:
+        """Delivers what has arrived (waiting up to ``timeout_ms``) and answers each status;
+        the number answered. Raises ``LinkLostError`` past the fault limit (``hold`` sent)."""
+        self.lcm.HandleSubscriptions(timeout_ms)
+        answered = 0
+        while self._inbox:
+            data, received = self._inbox.pop(0)
+            answered += self.handle(data, received)
+        return answered
+
+    def handle(self, data: bytes, received: float) -> int:
+        """Answers the status ``data`` that arrived at ``received`` (``time.perf_counter``);
+        1 if it stepped on it, else 0."""
+        self.counts["statuses"] += 1
+        self.last_received = received
+        status, why = decode_status(data)
+        if status is None:
+            self.counts["refused"] += 1
+            self._fault(f"a refused status ({why})")
+            return 0
+        if status.fault_bits & lcmt_gsp_status.FAULT_STOPPING:
+            self.station_stopping = True
+        k = int(status.sequence)
+        if k == self.last_sequence:  # the station's start: status 0 again until answered
+            self.counts["repeated"] += 1
+            if self._last_command:
+                self.lcm.Publish(COMMAND_CHANNEL, self._last_command)
+            return 0
+        if k < self.last_sequence:
+            self.counts["older"] += 1
+            return 0
+        if self.station_stopping:
+            return 0
+        if k >= len(self.record.time) - 1:
+            raise LinkLostError(f"a status at t = {k * self.period:.3f} s, past the scenario's "
+                           f"{self.scenario.duration:g} s (give both programs the same "
+                           "--duration)")
+        # Lateness: the transport delay over the best one seen (clocks need not agree).
+        delay = received - status.utime * 1e-6
+        self._best_delay = min(self._best_delay, delay)
+        faulty = False
+        if self.last_sequence >= 0 and k > self.last_sequence + 1:
+            self.counts["missed"] += k - self.last_sequence - 1
+            faulty = True
+        if delay - self._best_delay > self._expire:
+            self.counts["late"] += 1
+            faulty = True
+        t = k * self.period  # the station's periodic time, exactly as Drake computes it
+        context = self.context
+        self._lengths.FixValue(context, status.leg_lengths)
+        self._velocities.FixValue(context, status.leg_velocities)
+        if self.last_sequence < 0:
+            context.SetTime(t)
+            self.simulator.Initialize()
+        else:
+            # The stack's own updates of the previous status's time read these legs, as in
+            # the direct loop (where the plant steps first): then on to this status's time.
+            self.simulator.AdvancePendingEvents()
+            self.simulator.AdvanceTo(t)
+        forces = self._forces.Eval(context)
+        command = encode_command(utime=status.utime, status_sequence=k, leg_forces=forces,
+                                 mode=MODE_RUN)
+        self.lcm.Publish(COMMAND_CHANNEL, command)
+        latency = time.perf_counter() - received
+        self._last_command = command
+        self.last_sequence = k
+        self._store(t, k, status, forces, latency)
+        if faulty:
+            self._fault("late or missing statuses")
+        else:
+            self._faults_in_row = 0
+        return 1
+
+    def _store(self, t, k, status, forces, latency):
+        r, n = self.record, self._rows
+        r.time[n], r.sequence[n], r.latency_s[n] = t, k, latency
+        r.leg_lengths[n] = status.leg_lengths
+        r.leg_velocities[n] = status.leg_velocities
+        r.leg_forces[n] = forces
+        r.desired_leg_lengths[n] = self.desired.desired_leg_lengths[k]
+        r.fault_bits[n] = status.fault_bits
+        self._rows = n + 1
+
+    def _fault(self, what):
+        self._faults_in_row += 1
+        if self._faults_in_row >= self._fault_limit:
+            self.send_hold()
+            raise LinkLostError(f"{self._faults_in_row} {what} in a row (status_fault_limit "
+                           f"{self._fault_limit}): sent hold")
+
+    def send_hold(self):
+        """Asks the station to hold the platform (answering the last status seen)."""
+        k = max(self.last_sequence, 0)
+        self.lcm.Publish(COMMAND_CHANNEL, encode_command(
+            utime=int(round(k * self.period * 1e6)), status_sequence=k,
+            leg_forces=np.zeros(6), mode=MODE_HOLD))
+
+    def rows(self) -> ControllerRecord:
+        """The record up to the last answered status (views)."""
+        n = self._rows
+        return ControllerRecord(**{f.name: getattr(self.record, f.name)[:n]
+                                   for f in dataclasses.fields(ControllerRecord)})
+
+    def timing(self) -> Timing:
+        """Latency from a status received to its command published; cycles: the station cycles
+        from the first answered status to the last; missed: statuses never received."""
+        rows = self.rows()
+        cycles = int(rows.sequence[-1] - rows.sequence[0] + 1) if len(rows.sequence) else 0
+        return timing_from(rows.latency_s, period=self.period, cycles=cycles,
+                           missed=self.counts["missed"],
+                           notes={f"statuses_{key}": value for key, value in
+                                  self.counts.items()})
+
+    def metrics(self) -> dict:
+        """Tracking as the controller saw it (its encoder readings against its desired
+        lengths), with its counts."""
+        rows = self.rows()
+        data = {"status": "ok", "controller": self.controller_name,
+                "scenario": self.scenario.name, "answered": len(rows.time)}
+        if len(rows.time) > 1:
+            data.update(tracking_metrics(rows.time, rows.leg_lengths - rows.desired_leg_lengths,
+                                         rows.leg_forces, self.period,
+                                         final_window=min(1.0, rows.time[-1] - rows.time[0])))
+        return data

@@ -1,0 +1,265 @@
+"""``gsp-drake hardware-sim``: the station alone behind the LCM link, what a real platform's
+driver is. Every control period it publishes an ``lcmt_gsp_status`` on ``GSP_STATUS`` and
+applies the newest ``lcmt_gsp_command`` from ``GSP_COMMAND`` (``simulation.lcm_link``).
+
+    LcmInterfaceSystem -- LcmSubscriberSystem(GSP_COMMAND) --> CommandGate --> station
+    station --> StatusSender --> LcmPublisherSystem(GSP_STATUS, every period)
+
+Start: the station publishes status 0 (and again every 20 ms) until a controller answers it,
+then its time starts (paced at real time by Drake's Simulator, or stepped by a caller). A
+command answering status k reaches the drives at step k+1: one step of actuation delay, as on
+a real bus. End: at the duration or on a ``stop`` command; the last status has
+``FAULT_STOPPING`` set.
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import VectorLogSink
+
+from gsp_drake.errors import DivergenceError
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.hardware.timing import Timing, timing_from
+from gsp_drake.kinematics.trajectories import PoseTrajectory
+from gsp_drake.lcmtypes import lcmt_gsp_status
+from gsp_drake.model.plant import GspPlant
+from gsp_drake.simulation.closed_loop import (
+    Run,
+    add_station_loggers,
+    check_within_stroke,
+    collect_signals,
+    run_steps,
+    scenario_drives,
+    station_context,
+)
+from gsp_drake.simulation.desired_trajectory import DesiredSamples
+from gsp_drake.simulation.disturbance import PlatformDisturbance
+from gsp_drake.simulation.lcm_link import (
+    COMMAND_CHANNEL,
+    LINK_STATUS,
+    STATUS_CHANNEL,
+    CommandGate,
+    CommandSerializer,
+    RealtimeClock,
+    StatusSender,
+    decode_command,
+)
+from gsp_drake.simulation.scenarios import ScenarioConfig
+from gsp_drake.simulation.station import LOOP_GAP_LIMIT_M, Station, add_station
+
+HANDSHAKE_PERIOD_S = 0.02
+
+
+@dataclasses.dataclass
+class HardwareStation:
+    """The station's Diagram with its LCM systems, and what a run's metrics need (the same
+    attributes as a ``ClosedLoop``: ``collect_signals`` and ``cases.run_metrics`` read it).
+    ``desired``: the scenario's desired samples, for the metrics only (the station does not
+    use them: its controller has its own)."""
+
+    diagram: Diagram
+    station: Station
+    gate: CommandGate
+    sender: StatusSender
+    publisher: LcmPublisherSystem
+    desired: DesiredSamples
+    loggers: dict[str, VectorLogSink]
+    scenario: ScenarioConfig
+    geometry: GspGeometry
+    lcm: DrakeLcm
+    clock: RealtimeClock | None
+    controller_name: str = "over LCM"
+
+    @property
+    def gsp(self) -> GspPlant:
+        return self.station.gsp
+
+    @property
+    def disturbance(self) -> PlatformDisturbance:
+        return self.station.disturbance
+
+    def default_context(self) -> Context:
+        """The scenario's Context (seeded, its mass mismatch and drives), as a closed loop's."""
+        return station_context(self.diagram, self.station, self.scenario)
+
+
+def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
+                           realtime: bool = False) -> HardwareStation:
+    """The station of ``scenario`` talking over ``lcm``; ``realtime``: count the cycles it
+    runs behind the wall clock (``missed_cycles`` in each status)."""
+    geometry = scenario.load_geometry()
+    h = scenario.time_step
+    desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory), h,
+                                      run_steps(scenario) + 1)
+    check_within_stroke(desired, geometry, scenario)
+    builder = DiagramBuilder()
+    interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    station = add_station(builder, scenario, geometry=geometry, drives=scenario_drives(scenario))
+    subscriber = builder.AddNamedSystem("command_subscriber", LcmSubscriberSystem(
+        COMMAND_CHANNEL, CommandSerializer(), interface))
+    link = scenario.hardware
+    gate = builder.AddNamedSystem("command_gate", CommandGate(
+        period=h, command_expire=link.command_expire, hold_stiffness=link.hold_stiffness,
+        hold_damping=link.hold_damping))
+    builder.Connect(subscriber.get_output_port(), gate.command_message_input)
+    builder.Connect(station.port("leg_lengths"), gate.leg_lengths_input)
+    builder.Connect(station.port("leg_velocities"), gate.leg_velocities_input)
+    builder.Connect(gate.leg_force_command_output, station.port("leg_force_command"))
+    clock = RealtimeClock() if realtime else None
+    sender = builder.AddNamedSystem("status_sender", StatusSender(
+        period=h, gap_limit=LOOP_GAP_LIMIT_M, clock=clock))
+    for name in ("leg_lengths", "leg_velocities", "drive_currents"):
+        builder.Connect(station.port(name), sender.GetInputPort(name))
+    builder.Connect(station.port("status"), sender.station_status_input)
+    builder.Connect(gate.link_status_output, sender.link_status_input)
+    publisher = builder.AddNamedSystem("status_publisher", LcmPublisherSystem.Make(
+        STATUS_CHANNEL, lcmt_gsp_status, interface, publish_period=h))
+    builder.Connect(sender.status_message_output, publisher.get_input_port())
+    loggers = add_station_loggers(builder, scenario, station,
+                                  leg_forces=gate.leg_force_command_output,
+                                  extra={"link_status": gate.link_status_output})
+    diagram = builder.Build()
+    diagram.set_name(f"hardware_station_{scenario.name}")
+    return HardwareStation(diagram, station, gate, sender, publisher, desired, loggers,
+                           scenario, geometry, lcm, clock)
+
+
+class StationRun:
+    """One run of a ``HardwareStation``: ``start`` (publish status 0 and wait for a
+    controller's answer), then ``advance_to`` (stepped, e.g. over memq) or ``run_realtime``,
+    then ``finish`` (the last status, the run's signals and timing)."""
+
+    def __init__(self, hardware: HardwareStation, context: Context | None = None):
+        self.hardware = hardware
+        self.context = context or hardware.default_context()
+        self.simulator = Simulator(hardware.diagram, self.context)
+        ApplySimulatorConfig(hardware.scenario.simulator_config, self.simulator)
+        self._answered = False
+        self._commands = 0
+        # A second subscription (the subscriber keeps the newest message only): counts every
+        # command and tells the start that a controller answered.
+        self._subscription = hardware.lcm.Subscribe(COMMAND_CHANNEL, self._on_command)
+        self.failure: DivergenceError | None = None
+        self.stop_reason = ""
+        self.wall_time_s = 0.0
+
+    def _on_command(self, data):
+        self._commands += 1
+        if not self._answered:
+            command, _ = decode_command(data)
+            self._answered = command is not None and command.status_sequence == 0
+
+    @property
+    def time(self) -> float:
+        return self.context.get_time()
+
+    def start(self, *, wait: float | None = None, pump=None) -> bool:
+        """Initializes (publishes status 0) and waits up to ``wait`` s of wall time (None:
+        don't wait) for a command answering it, publishing status 0 again every 20 ms;
+        ``pump()`` (default: this LCM's ``HandleSubscriptions``) delivers messages. True if a
+        controller answered."""
+        self.simulator.Initialize()
+        if wait is None:
+            return self._answered
+        deadline = time.monotonic() + wait
+        publisher = self.hardware.publisher
+        publisher_context = publisher.GetMyContextFromRoot(self.context)
+        while not self._answered:
+            if pump is not None:
+                pump()
+            else:
+                self.hardware.lcm.HandleSubscriptions(int(HANDSHAKE_PERIOD_S * 1000))
+            if self._answered or time.monotonic() > deadline:
+                break
+            publisher.ForcedPublish(publisher_context)
+        return self._answered
+
+    def advance_to(self, t: float) -> bool:
+        """Steps to ``t``; False once the run has ended (diverged or stopped)."""
+        if self.failure is not None or self.stop_reason:
+            return False
+        start = time.perf_counter()
+        try:
+            status = self.simulator.AdvanceTo(t)
+        except DivergenceError as error:
+            self.failure = error
+            self.stop_reason = f"diverged: {error}"
+            return False
+        finally:
+            self.wall_time_s += time.perf_counter() - start
+        if status.reason() == status.ReturnReason.kReachedTerminationCondition:
+            self.stop_reason = "a stop command"
+            return False
+        return True
+
+    def run_realtime(self, duration: float):
+        """Runs to ``duration`` paced at real time (Drake's Simulator), ending early on a stop
+        command or a divergence; Ctrl-C / SIGTERM end it (re-raised after ``finish``)."""
+        self.simulator.set_target_realtime_rate(1.0)
+        self.simulator.ResetStatistics()  # real time starts now, not at Initialize
+        if self.hardware.clock is not None:
+            self.hardware.clock.start()
+        self.advance_to(duration)
+
+    def watch_for_stop(self):
+        """Ends ``advance_to`` at the step a ``stop`` command arrives (a Simulator monitor)."""
+        gate = self.hardware.gate
+        gate_context = gate.GetMyContextFromRoot(self.context)
+        stop = LINK_STATUS.index("stop")
+
+        def monitor(root_context):
+            if gate.link_status_output.Eval(gate_context)[stop]:
+                return EventStatus.ReachedTermination(gate, "stop commanded")
+            return EventStatus.DidNothing()
+
+        self.simulator.set_monitor(monitor)
+
+    def publish_last_status(self):
+        """The last status: the current one with ``FAULT_STOPPING`` (a controller ends on it)."""
+        sender = self.hardware.sender
+        message = sender.status_message_output.Eval(sender.GetMyContextFromRoot(self.context))
+        message.fault_bits |= lcmt_gsp_status.FAULT_STOPPING
+        self.hardware.lcm.Publish(STATUS_CHANNEL, message.encode())
+
+    def finish(self) -> tuple[Run, Timing]:
+        """The run (signals up to where it stopped, status ok or diverged) and its timing."""
+        self.simulator.clear_monitor()
+        self.publish_last_status()
+        signals = collect_signals(self.hardware, self.context)
+        run = Run(loop=self.hardware, signals=signals, wall_time_s=self.wall_time_s,
+                  status="ok" if self.failure is None else "diverged", failure=self.failure)
+        return run, self.timing(signals)
+
+    def timing(self, signals) -> Timing:
+        """The station's view of its cycles, from the first one with a command: on time when
+        it applied the answer to the previous status; late when it applied an older (still
+        fresh) command; missed when it held for want of a fresh one (expired). Latency: the
+        applied command's age (station time minus the answered status's)."""
+        link = signals["link_status"]
+        applied = link[:, LINK_STATUS.index("applied_sequence")]
+        age = link[:, LINK_STATUS.index("command_age_s")]
+        bits = link[:, LINK_STATUS.index("fault_bits")].astype(np.int64)
+        h = self.hardware.scenario.time_step
+        cycle = np.rint(signals["time"] / h).astype(np.int64)
+        started = np.flatnonzero(applied >= 0)
+        counts = self.hardware.gate.counts(self.hardware.gate.GetMyContextFromRoot(self.context))
+        clock = self.hardware.clock
+        notes = {"commands_received": self._commands,
+                 "station_missed_realtime_cycles":
+                     int(clock.missed(-np.inf, -1)) if clock else 0,
+                 **counts, "stop_reason": self.stop_reason or "duration reached"}
+        if not started.size:
+            return timing_from([], period=h, cycles=0, missed=0, late=0, notes=notes)
+        k = slice(started[0], None)
+        on_time = applied[k] == cycle[k] - 1
+        expired = (bits[k] & lcmt_gsp_status.FAULT_COMMAND_EXPIRED) != 0
+        late = int(np.count_nonzero((applied[k] >= 0) & ~on_time))
+        answered = applied[k] >= 0
+        return timing_from(age[k][answered], period=h * (1 + 1e-9),
+                           cycles=int(on_time.size), missed=int(np.count_nonzero(expired)),
+                           late=late, notes=notes)

@@ -1,0 +1,412 @@
+"""The station's side of the LCM link: what a platform's driver does with the messages
+``lcmt_gsp_command`` (in) and ``lcmt_gsp_status`` (out), as Drake systems.
+
+    LcmSubscriberSystem(GSP_COMMAND, CommandSerializer) --> CommandGate --> leg_force_command
+    station outputs + CommandGate.link_status --> StatusSender --> LcmPublisherSystem(GSP_STATUS)
+
+A command is checked where it is decoded (``decode_command``): a message that is not a whole
+``lcmt_gsp_command`` (cut, padded, another type on the channel), a non-finite force or an
+unknown mode is counted and never applied. The gate then applies the newest command if it is
+not older than the last one applied (by the sequence number of the status it answers), does
+not answer a status not yet sent, is younger than ``command_expire`` and asks to run; in every
+other case the drives hold the platform where it is with their own position loop (the last
+applied force, plus stiffness times the length error, minus damping times the velocity), and
+the status says why in its fault bits.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.lcm import SerializerInterface
+
+from gsp_drake.lcmtypes import lcmt_gsp_command, lcmt_gsp_status
+
+STATUS_CHANNEL = "GSP_STATUS"
+COMMAND_CHANNEL = "GSP_COMMAND"
+MODE_RUN = lcmt_gsp_command.MODE_RUN
+MODE_HOLD = lcmt_gsp_command.MODE_HOLD
+MODE_STOP = lcmt_gsp_command.MODE_STOP
+MODES = {MODE_RUN: "run", MODE_HOLD: "hold", MODE_STOP: "stop"}
+FAULT_BITS = {name: getattr(lcmt_gsp_status, name) for name in dir(lcmt_gsp_status)
+              if name.startswith("FAULT_")}
+_COMMAND_FINGERPRINT = lcmt_gsp_command._get_packed_fingerprint()
+_STATUS_FINGERPRINT = lcmt_gsp_status._get_packed_fingerprint()
+_COMMAND_SIZE = len(lcmt_gsp_command().encode())
+_STATUS_SIZE = len(lcmt_gsp_status().encode())
+# link_status: what the gate decided at a step, logged and read by the status.
+LINK_STATUS = ("fault_bits", "applied_sequence", "command_age_s", "holding", "stop",
+               "refused_total", "refused_malformed", "refused_nonfinite", "refused_stale")
+
+
+def fault_names(bits: int) -> list[str]:
+    """The names of the fault bits set in ``bits`` (``FAULT_HOLD`` ...)."""
+    return [name for name, bit in sorted(FAULT_BITS.items(), key=lambda kv: kv[1])
+            if int(bits) & bit]
+
+
+@dataclasses.dataclass(frozen=True)
+class Command:
+    """A decoded command whose forces are finite and whose mode is known."""
+
+    utime: int
+    status_sequence: int
+    leg_forces: np.ndarray
+    mode: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Received:
+    """The newest message on the command channel as the subscriber holds it: its ``serial``
+    (messages decoded so far; 0: none yet), the command, or None and why it was refused."""
+
+    serial: int = 0
+    command: Command | None = None
+    refused: str = ""
+
+
+def decode_command(data: bytes) -> tuple[Command | None, str]:
+    """(the command, "") or (None, why): "another type" (not this type's fingerprint),
+    "malformed" (cut or padded), "non-finite forces", "unknown mode"."""
+    data = bytes(data)
+    if data[:8] != _COMMAND_FINGERPRINT:
+        return None, "another type"
+    if len(data) != _COMMAND_SIZE:
+        return None, "malformed"
+    try:
+        message = lcmt_gsp_command.decode(data)
+    except Exception:  # noqa: BLE001 - any decode failure is a malformed message
+        return None, "malformed"
+    forces = np.array(message.leg_forces, dtype=float)
+    if not np.all(np.isfinite(forces)):
+        return None, "non-finite forces"
+    if message.mode not in MODES:
+        return None, "unknown mode"
+    return Command(int(message.utime), int(message.status_sequence), forces,
+                   int(message.mode)), ""
+
+
+def encode_command(*, utime: int, status_sequence: int, leg_forces, mode: int = MODE_RUN
+                   ) -> bytes:
+    """An ``lcmt_gsp_command`` as bytes; ValueError for non-finite forces or a bad mode (a
+    controller never sends what the station would refuse)."""
+    forces = np.asarray(leg_forces, dtype=float).reshape(-1)
+    if forces.shape != (6,) or not np.all(np.isfinite(forces)):
+        raise ValueError(f"leg_forces must be six finite numbers, got {forces}")
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
+    message = lcmt_gsp_command()
+    message.utime = int(utime)
+    message.status_sequence = int(status_sequence)
+    message.leg_forces = forces.tolist()
+    message.mode = int(mode)
+    return message.encode()
+
+
+def decode_status(data: bytes) -> tuple[lcmt_gsp_status | None, str]:
+    """(the status, "") or (None, why), as ``decode_command``; non-finite leg readings are
+    "non-finite readings" (a controller never steps on them)."""
+    data = bytes(data)
+    if data[:8] != _STATUS_FINGERPRINT:
+        return None, "another type"
+    if len(data) != _STATUS_SIZE:
+        return None, "malformed"
+    try:
+        message = lcmt_gsp_status.decode(data)
+    except Exception:  # noqa: BLE001
+        return None, "malformed"
+    if not (all(map(math.isfinite, message.leg_lengths))
+            and all(map(math.isfinite, message.leg_velocities))):
+        return None, "non-finite readings"
+    return message, ""
+
+
+class CommandSerializer(SerializerInterface):
+    """Drake's LcmSubscriberSystem serializer for ``lcmt_gsp_command`` that never raises: each
+    message becomes a ``Received`` (the checked command or why it was refused)."""
+
+    def __init__(self):
+        SerializerInterface.__init__(self)
+        self._serial = 0
+
+    def CreateDefaultValue(self):
+        return AbstractValue.Make(Received())
+
+    def Deserialize(self, buffer, abstract_value):
+        self._serial += 1
+        command, why = decode_command(buffer)
+        abstract_value.set_value(Received(self._serial, command, why))
+
+    def Serialize(self, abstract_value):
+        received = abstract_value.get_value()
+        if received.command is None:
+            raise ValueError("cannot serialize a refused command")
+        c = received.command
+        return encode_command(utime=c.utime, status_sequence=c.status_sequence,
+                              leg_forces=c.leg_forces, mode=c.mode)
+
+
+# CommandGate's discrete state, by name (one vector).
+_STATE = ["last_serial", "applied_sequence", "has_command", "sequence", "utime_s", "mode",
+          *[f"force_{i}" for i in range(6)], "holding", *[f"hold_length_{i}" for i in range(6)],
+          *[f"hold_force_{i}" for i in range(6)], *[f"last_force_{i}" for i in range(6)],
+          "refused_malformed", "refused_nonfinite", "refused_stale", "expired_cycles",
+          "hold_cycles"]
+_S = {name: k for k, name in enumerate(_STATE)}
+_FORCE = slice(_S["force_0"], _S["force_0"] + 6)
+_HOLD_LENGTH = slice(_S["hold_length_0"], _S["hold_length_0"] + 6)
+_HOLD_FORCE = slice(_S["hold_force_0"], _S["hold_force_0"] + 6)
+_LAST_FORCE = slice(_S["last_force_0"], _S["last_force_0"] + 6)
+
+
+class CommandGate(LeafSystem):
+    """Applies the newest valid command or holds the platform (see the module's docstring).
+
+    .. pydrake_system::
+
+        name: CommandGate
+        input_ports:
+        - command_message
+        - leg_lengths
+        - leg_velocities
+        output_ports:
+        - leg_force_command
+        - link_status
+
+    ``command_message``: the subscriber's ``Received``; ``leg_lengths``, ``leg_velocities``:
+    the drives' own encoders (the station's). ``link_status``: ``LINK_STATUS`` (the fault
+    bits, the applied command's status sequence or -1 while holding, its age (s, -1 without
+    one), holding, stop requested, and the refusal counts). Its state advances every
+    ``period``; outputs follow the newest message at once (no extra step of delay).
+    """
+
+    def __init__(self, *, period: float, command_expire: float, hold_stiffness: float,
+                 hold_damping: float):
+        super().__init__()
+        self._period = float(period)
+        self._expire = float(command_expire)
+        self._kp = float(hold_stiffness)
+        self._kd = float(hold_damping)
+        self.command_message_input = self.DeclareAbstractInputPort(
+            "command_message", AbstractValue.Make(Received()))
+        self.leg_lengths_input = self.DeclareVectorInputPort("leg_lengths", 6)
+        self.leg_velocities_input = self.DeclareVectorInputPort("leg_velocities", 6)
+        initial = np.zeros(len(_STATE))
+        initial[_S["applied_sequence"]] = -1.0
+        self._state = self.DeclareDiscreteState(initial)
+        self._decision = self.DeclareCacheEntry(
+            "decision", ValueProducer(allocate=AbstractValue.Make(()).Clone,
+                                      calc=self._calc_decision),
+            {self.all_sources_ticket()})
+        self.leg_force_command_output = self.DeclareVectorOutputPort(
+            "leg_force_command", 6, self._calc_force)
+        self.link_status_output = self.DeclareVectorOutputPort(
+            "link_status", len(LINK_STATUS), self._calc_link_status)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+
+    def _calc_decision(self, context, value):
+        value.set_value(self._decide(context))
+
+    def _decide(self, context):
+        """(force, link_status, new state) at the context's time."""
+        x = context.get_discrete_state(self._state).get_value()
+        new = x.copy()
+        received = self.command_message_input.Eval(context)
+        t = context.get_time()
+        cycle = int(round(t / self._period))
+        if received.serial != x[_S["last_serial"]]:
+            new[_S["last_serial"]] = received.serial
+            command = received.command
+            if command is None:
+                key = "refused_nonfinite" if received.refused == "non-finite forces" \
+                    else "refused_malformed"
+                new[_S[key]] += 1
+            elif command.status_sequence < x[_S["applied_sequence"]] or \
+                    command.status_sequence > cycle:
+                new[_S["refused_stale"]] += 1  # older than the last applied, or not yet sent
+            else:
+                new[_S["has_command"]] = 1.0
+                new[_S["sequence"]] = command.status_sequence
+                new[_S["utime_s"]] = command.utime * 1e-6
+                new[_S["mode"]] = command.mode
+                new[_FORCE] = command.leg_forces
+        bits = 0
+        age = t - new[_S["utime_s"]] if new[_S["has_command"]] else -1.0
+        mode = int(new[_S["mode"]])
+        stop = 0.0
+        if not new[_S["has_command"]]:
+            bits |= lcmt_gsp_status.FAULT_NO_COMMAND
+        elif mode == MODE_STOP:
+            bits |= lcmt_gsp_status.FAULT_STOPPING
+            stop = 1.0
+        elif mode == MODE_HOLD:
+            bits |= lcmt_gsp_status.FAULT_HOLD_COMMANDED
+        elif age > self._expire * (1 + 1e-9):
+            bits |= lcmt_gsp_status.FAULT_COMMAND_EXPIRED
+            new[_S["expired_cycles"]] += 1
+        if received.serial and received.command is None or \
+                new[_S["refused_stale"]] > x[_S["refused_stale"]]:
+            bits |= lcmt_gsp_status.FAULT_COMMAND_REFUSED
+        if bits & ~lcmt_gsp_status.FAULT_COMMAND_REFUSED:  # anything but a refusal: hold
+            bits |= lcmt_gsp_status.FAULT_HOLD
+            force = self._hold(context, x, new)
+            new[_S["hold_cycles"]] += 1
+            applied = -1.0
+        else:
+            new[_S["holding"]] = 0.0
+            force = new[_FORCE].copy()
+            new[_S["applied_sequence"]] = new[_S["sequence"]]
+            applied = new[_S["sequence"]]
+        new[_LAST_FORCE] = force
+        refused = new[_S["refused_malformed"]] + new[_S["refused_nonfinite"]] + \
+            new[_S["refused_stale"]]
+        status = np.array([bits, applied, age, new[_S["holding"]], stop, refused,
+                           new[_S["refused_malformed"]], new[_S["refused_nonfinite"]],
+                           new[_S["refused_stale"]]])
+        return force, status, new
+
+    def _hold(self, context, x, new):
+        """The drives' position loop: the last applied force, plus stiffness times the error to
+        the lengths latched when the hold began, minus damping times the velocity. A leg with
+        no reading (NaN) keeps its last force."""
+        r = self.leg_lengths_input.Eval(context)
+        v = self.leg_velocities_input.Eval(context)
+        if not x[_S["holding"]]:
+            new[_S["holding"]] = 1.0
+            new[_HOLD_LENGTH] = r
+            new[_HOLD_FORCE] = x[_LAST_FORCE]
+        correction = self._kp * (new[_HOLD_LENGTH] - r) - self._kd * v
+        correction[~np.isfinite(correction)] = 0.0
+        return new[_HOLD_FORCE] + correction
+
+    def _calc_force(self, context, output: BasicVector):
+        output.SetFromVector(self._decision.Eval(context)[0])
+
+    def _calc_link_status(self, context, output: BasicVector):
+        output.SetFromVector(self._decision.Eval(context)[1])
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            self._decision.Eval(context)[2])
+
+    def counts(self, context) -> dict[str, int]:
+        """The refusal and hold counts held in ``context`` (the gate's own Context)."""
+        x = context.get_discrete_state(self._state).get_value()
+        return {key: int(x[_S[key]]) for key in ("refused_malformed", "refused_nonfinite",
+                                                 "refused_stale", "expired_cycles",
+                                                 "hold_cycles")}
+
+
+class RealtimeClock:
+    """The wall clock of a paced station: a status published after its own time is a missed
+    cycle (the station ran behind real time). Outside any Context: wall time is not state."""
+
+    def __init__(self):
+        import time
+
+        self._now = time.perf_counter
+        self._start = None
+        self._missed = 0
+        self._last_cycle = -1
+
+    def start(self):
+        self._start = self._now()
+        self._missed, self._last_cycle = 0, -1
+
+    def missed(self, t: float, cycle: int) -> int:
+        """Missed cycles so far, counting ``cycle`` (at station time ``t``) once."""
+        if self._start is not None and cycle > self._last_cycle:
+            self._last_cycle = cycle
+            if self._now() - self._start > t:
+                self._missed += 1
+        return self._missed
+
+
+class StatusSender(LeafSystem):
+    """The station's ``lcmt_gsp_status`` at each step: the encoders, the drives' currents,
+    the fault bits (the gate's, a current-limited drive, a loop gap over ``gap_limit``), the
+    cycle count (time over ``period``) and the cycles a ``clock`` saw missed.
+
+    .. pydrake_system::
+
+        name: StatusSender
+        input_ports:
+        - leg_lengths
+        - leg_velocities
+        - drive_currents
+        - station_status
+        - link_status
+        output_ports:
+        - status_message
+    """
+
+    def __init__(self, *, period: float, gap_limit: float, clock: RealtimeClock | None = None):
+        super().__init__()
+        self._period = float(period)
+        self._gap_limit = float(gap_limit)
+        self._clock = clock
+        self.leg_lengths_input = self.DeclareVectorInputPort("leg_lengths", 6)
+        self.leg_velocities_input = self.DeclareVectorInputPort("leg_velocities", 6)
+        self.drive_currents_input = self.DeclareVectorInputPort("drive_currents", 6)
+        self.station_status_input = self.DeclareVectorInputPort("station_status", 12)
+        self.link_status_input = self.DeclareVectorInputPort("link_status", len(LINK_STATUS))
+        self.status_message_output = self.DeclareAbstractOutputPort(
+            "status_message", lambda: AbstractValue.Make(lcmt_gsp_status()), self._calc)
+
+    def _calc(self, context, output):
+        t = context.get_time()
+        cycle = int(round(t / self._period))
+        station = self.station_status_input.Eval(context)
+        bits = int(self.link_status_input.Eval(context)[0])
+        if np.any(station[6:] > 0.5):
+            bits |= lcmt_gsp_status.FAULT_CURRENT_LIMITED
+        if np.any(station[:6] > self._gap_limit):
+            bits |= lcmt_gsp_status.FAULT_LOOP_GAP
+        message = lcmt_gsp_status()
+        message.utime = int(round(t * 1e6))
+        message.sequence = cycle
+        message.leg_lengths = self.leg_lengths_input.Eval(context).tolist()
+        message.leg_velocities = self.leg_velocities_input.Eval(context).tolist()
+        message.drive_currents = self.drive_currents_input.Eval(context).tolist()
+        message.fault_bits = bits
+        message.cycle_count = cycle
+        message.missed_cycles = self._clock.missed(t, cycle) if self._clock else 0
+        output.set_value(message)
+
+
+def check_lcm_url(url: str, *, allow_network: bool = False) -> str:
+    """``url`` if it keeps traffic on this host: ``memq://``, or ``udpm://`` with ``ttl=0``
+    (LCM's default when no ttl is given). ValueError for another scheme, a malformed URL, or
+    a ttl above 0 without ``allow_network`` (LCM is unauthenticated: anyone on the network
+    could command the platform). Returns a warning line, or "" (the caller prints it)."""
+    from urllib.parse import parse_qs, urlsplit
+
+    if not isinstance(url, str) or "://" not in url:
+        raise ValueError(f"lcm_url = {url!r}: must be memq:// or udpm://GROUP:PORT?ttl=0")
+    parts = urlsplit(url)
+    if parts.scheme == "memq":
+        return ""
+    if parts.scheme != "udpm":
+        raise ValueError(f"lcm_url = {url!r}: the scheme must be udpm (multicast) or memq "
+                         "(in-process)")
+    try:
+        port = parts.port
+        ttl_values = parse_qs(parts.query, strict_parsing=bool(parts.query)).get("ttl", ["0"])
+        ttl = int(ttl_values[-1])
+    except ValueError as error:
+        raise ValueError(f"lcm_url = {url!r}: {error}") from None
+    if not parts.hostname or port is None:
+        raise ValueError(f"lcm_url = {url!r}: needs a multicast group and a port, e.g. "
+                         "udpm://239.255.76.67:7667?ttl=0")
+    if ttl < 0 or ttl > 255:
+        raise ValueError(f"lcm_url = {url!r}: ttl must be in [0, 255]")
+    if ttl > 0:
+        if not allow_network:
+            raise ValueError(f"lcm_url = {url!r}: ttl={ttl} sends the platform's messages off "
+                             "this host, and LCM is unauthenticated (anyone on the network "
+                             "could command the platform): give --allow-network to mean it")
+        return (f"warning: ttl={ttl}: status and commands leave this host unauthenticated; "
+                "anyone on the network can read them and command the platform")
+    return ""
