@@ -21,12 +21,15 @@ from gsp_drake.control.registry import (
 )
 from gsp_drake.errors import shorten
 from gsp_drake.geometry import GspGeometry
+from gsp_drake.hardware import commands as hardware_commands
+from gsp_drake.hardware.over_lcm import simulate_over_lcm
 from gsp_drake.model.sdf import default_sdf_path, write_sdf
 from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
 from gsp_drake.study import (
     calibration_report,
     cases,
+    cue_report,
     fk_report,
     fk_study,
     plots,
@@ -41,7 +44,8 @@ from gsp_drake.study.paper import CASES, PAPER_CONTROLLERS
 DESCRIPTION = ("gsp-drake: a Gough-Stewart platform in Drake. Simulate a scenario with a "
                "controller, reproduce the paper's cases, sweep parameters on Dask, score and "
                "tune controllers, study forward kinematics and the workspace, calibrate a "
-               "platform's kinematics. Run 'gsp-drake COMMAND --help' for a command's options.")
+               "platform's kinematics, run the station and the controller as two programs over "
+               "LCM. Run 'gsp-drake COMMAND --help' for a command's options.")
 
 
 class RunDivergedError(Exception):
@@ -123,17 +127,32 @@ def _simulate(args):
             parameters.update(read_parameters_file(args.parameters, name)[1])
         controller = make_controller(name, **parameters)
         out = files.writable_folder(args.out)
+        if args.over_lcm and (args.meshcat or args.realtime):
+            raise ValueError("--over-lcm steps the station and the controller in lockstep: "
+                             "--meshcat and --realtime do not apply (gsp-drake hardware-sim "
+                             "and control run at real time)")
         if args.meshcat:
             meshcat = Meshcat()
             rate = 1.0 if rate is None else rate
         # Building refuses what only the Diagram can check (a trajectory past the stroke).
-        loop = build_closed_loop(scenario, controller, meshcat=meshcat)
+        loop = None if args.over_lcm else build_closed_loop(scenario, controller,
+                                                             meshcat=meshcat)
     if meshcat is not None:
         print(f"Meshcat: open {meshcat.web_url()} to watch the run (paced at {rate:g}x real "
               "time)", flush=True)
-    print(f"simulating {scenario.name} with {name} ({scenario.duration} s) ...")
-    run = simulate(loop, realtime_rate=rate)
+    over_lcm = " over LCM (memq://, station and controller in lockstep)" if loop is None else ""
+    print(f"simulating {scenario.name} with {name} ({scenario.duration} s){over_lcm} ...")
+    if loop is None:
+        with refusals():
+            over = simulate_over_lcm(scenario, controller, controller_name=name)
+        run = over.run
+        files.write_json(out / "timing.json", over.controller_timing.to_dict())
+    else:
+        run = simulate(loop, realtime_rate=rate)
     metrics, signals = cases.run_metrics(run)
+    if loop is None:
+        metrics["link"] = {"station": over.station_timing.to_dict(),
+                           "controller": over.controller_timing.to_dict()}
     stem = f"{scenario.name}_{_file_stem(name)}"
     # The metrics JSON is written last: a metrics file always has its signals beside it.
     files.save_npz(out / f"{stem}.npz", **signals)
@@ -152,6 +171,32 @@ def _simulate(args):
     print(json.dumps(metrics, indent=1))
     print(f"wrote {out / (stem + '.json')}, {', '.join(str(w) for w in written)}"
           f"{' (the replay opens offline in a browser)' if args.html else ''}")
+
+
+def _hardware_sim(args):
+    with refusals():
+        scenario, warning, settings = hardware_commands.prepare(args)
+    with hardware_commands.warned(warning), _link_failures():
+        hardware_commands.run_hardware_sim(scenario, out=Path(args.out),
+                                           wait=args.wait_for_controller, settings=settings)
+
+
+def _control(args):
+    with refusals():
+        scenario, warning, settings = hardware_commands.prepare(args)
+        controller, name = hardware_commands.controller_of(args, scenario)
+    with hardware_commands.warned(warning), _link_failures():
+        hardware_commands.run_control(scenario, controller, name, out=Path(args.out),
+                                      wait=args.wait, settings=settings)
+
+
+@contextlib.contextmanager
+def _link_failures():
+    """A broken link (no controller, the station gone) in one line, exit 1."""
+    try:
+        yield
+    except hardware_commands.LinkError as error:
+        raise RunFailedError(str(error)) from None
 
 
 def _file_stem(reference):
@@ -390,7 +435,14 @@ def build_parser():
                      help="serve Meshcat during the run (prints the URL; paced at real time)")
     sim.add_argument("--realtime", type=_positive_float, default=None, metavar="RATE",
                      help="pace the run at RATE x real time")
+    sim.add_argument("--over-lcm", action="store_true",
+                     help="the station and the controller talk over LCM (memq://, in this "
+                          "process): the path of hardware-sim and control; writes timing.json")
     sim.set_defaults(run=_simulate)
+    station, control = hardware_commands.add_hardware_parsers(
+        sub, positive_float=_positive_float)
+    station.set_defaults(run=_hardware_sim)
+    control.set_defaults(run=_control)
     rep = sub.add_parser("reproduce", help="Cases 1-3 with all five controllers, and Case 4")
     rep.add_argument("--out", default="results")
     rep.add_argument("--fk-points", type=_positive_int, default=2000)
@@ -430,6 +482,7 @@ def build_parser():
     wsp.add_argument("--leg-stiffness", type=_positive_float,
                      default=workspace_report.LEG_STIFFNESS_N_PER_M, metavar="N_PER_M")
     wsp.set_defaults(run=_workspace)
+    cue_report.add_cue_parser(sub, refusals=refusals, run_diverged=RunDivergedError)
     calibration_report.add_calibrate_parser(sub, _positive_float, _positive_int,
                                             refusals=refusals)
     gen = sub.add_parser("generate-model", help="write the SDF model generated from a geometry")

@@ -16,8 +16,14 @@ included), a batch of 2000, and the first solve in a fresh process (beside the f
 trivial cached numba kernel in another fresh process: the floor of any numba code); and, with
 ``--reproduce``, the wall time of ``gsp-drake reproduce``.
 
+Then motion cueing (``gsp-drake cue``; alone with ``--cueing-only``): the cueing filter's
+Diagram advanced alone per step (a manoeuvre's samples through a TrajectorySource, its pose
+logged, as ``simulate_cueing`` runs it), its poses turned into desired samples (IK and
+differences), and the cue closed loop (the proposed controller tracking the filter's poses)
+against the plain closed loop of the scenario, interleaved, medians, same duration.
+
     python scripts/closed_loop_benchmark.py [--repeats 5] [--scenario complex_trajectory]
-                                            [--reproduce]
+                                            [--reproduce] [--cueing-only]
 """
 
 import argparse
@@ -194,6 +200,73 @@ def fk_figures(repeats):
           f"cached numba kernel in a fresh process: {np.median(floor) * 1e3:.0f} ms")
 
 
+def cueing_figures(scenario, repeats, manoeuvre="braking_stop"):
+    """The cueing filter's cost per step, alone and in the loop (``manoeuvre``'s first
+    ``scenario.duration`` s: the braking stop's onset is at 1 s)."""
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from gsp_drake.simulation.cueing import make_cueing_filter, simulate_cueing
+    from gsp_drake.simulation.desired_trajectory import DesiredSamples
+    from gsp_drake.study import cue_report
+    from gsp_drake.study.motion_csv import VehicleMotion, load_manoeuvre
+
+    h, duration = scenario.time_step, scenario.duration
+    steps = int(round(duration / h))
+    motion = load_manoeuvre(manoeuvre)
+    keep = motion.time <= duration + 1e-9
+    motion = VehicleMotion(motion.time[keep], motion.specific_force[keep],
+                           motion.angular_velocity[keep])
+    plan = cue_report.plan_cue(motion, name=manoeuvre)  # what gsp-drake cue runs
+    geometry = plan.loop.geometry
+    grid = np.arange(steps + 3) * h
+    samples = np.vstack([plan.motion.samples, plan.motion.samples[-1:],
+                         plan.motion.samples[-1:]])
+
+    def filter_alone():
+        builder = DiagramBuilder()
+        source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(
+            grid, samples.T)))
+        cueing = builder.AddSystem(make_cueing_filter(time_step=h,
+                                                      home_position=geometry.home_position))
+        builder.Connect(source.get_output_port(), cueing.GetInputPort("vehicle_motion"))
+        LogVectorOutput(cueing.GetOutputPort("platform_pose"), builder, h)
+        return builder.Build()
+
+    filter_diagram = filter_alone()
+    plain = build_closed_loop(scenario, "finite_time_smc")
+    walls = {"filter": [], "simulate_cueing": [], "from_poses": [], "cue loop": [],
+             "plain loop": []}
+    for _ in range(repeats):  # interleaved
+        walls["filter"].append(_advance(filter_diagram, grid[-1]))
+        start = time.perf_counter()
+        run = simulate_cueing(grid, samples, time_step=h, home_position=geometry.home_position)
+        walls["simulate_cueing"].append(time.perf_counter() - start)
+        start = time.perf_counter()
+        DesiredSamples.from_poses(geometry, run.pose, h)
+        walls["from_poses"].append(time.perf_counter() - start)
+        walls["cue loop"].append(_advance(plan.loop.diagram, duration,
+                                          plan.loop.default_context()))
+        walls["plain loop"].append(_advance(plain.diagram, duration, plain.default_context()))
+    median = {key: float(np.median(values)) for key, values in walls.items()}
+    per_step = {key: value / len(grid) for key, value in median.items()
+                if key in ("filter", "simulate_cueing", "from_poses")}
+    per_step.update({key: median[key] / steps for key in ("cue loop", "plain loop")})
+    print(f"\nmotion cueing: {manoeuvre}, first {duration:g} s at {h * 1e3:g} ms, medians of "
+          f"{repeats} interleaved runs")
+    print(f"{'part':<58}{'wall s':>8}{'µs/step':>9}")
+    rows = (("cueing filter Diagram alone (source, filter, pose logger)", "filter"),
+            ("simulate_cueing (build, run, both logs, checks)", "simulate_cueing"),
+            ("DesiredSamples.from_poses (IK + central differences)", "from_poses"),
+            ("cue closed loop (finite_time_smc on the filter's poses)", "cue loop"),
+            (f"plain closed loop (finite_time_smc, {scenario.name})", "plain loop"))
+    for label, key in rows:
+        print(f"{label:<58}{median[key]:8.3f}{per_step[key] * 1e6:9.1f}")
+    extra = per_step["simulate_cueing"] + per_step["from_poses"]
+    print(f"a cue run's filter and desired samples per loop step: {extra * 1e6:.1f} µs, "
+          f"{100 * extra / per_step['plain loop']:.1f} % of the plain loop's step; the cue "
+          f"loop / plain loop: {median['cue loop'] / median['plain loop']:.3f}")
+
+
 def reproduce_time():
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
@@ -209,8 +282,13 @@ def main():
     parser.add_argument("--scenario", default="complex_trajectory")
     parser.add_argument("--reproduce", action="store_true",
                         help="also time gsp-drake reproduce (about 15 s)")
+    parser.add_argument("--cueing-only", action="store_true",
+                        help="only the motion-cueing measurements")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
+    if args.cueing_only:
+        cueing_figures(scenario, args.repeats)
+        return
     steps = int(round(scenario.duration / scenario.time_step))
     loops = {"pd": lambda: build_closed_loop(scenario, "pd"),
              "finite_time_smc": lambda: build_closed_loop(scenario, "finite_time_smc"),
@@ -262,6 +340,7 @@ def main():
         rest = wall - replay - python_total
         print(f"{'C++ systems, loggers, Drake dispatch (rest)':<44}{rest / steps * 1e6:9.1f}")
     fk_figures(args.repeats)
+    cueing_figures(scenario, args.repeats)
     if args.reproduce:
         print(f"\ngsp-drake reproduce: {reproduce_time():.1f} s")
 

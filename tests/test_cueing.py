@@ -165,6 +165,32 @@ def test_causality():
     assert not np.allclose(a.pose[cut], b.pose[cut])
 
 
+def test_commanded_leg_trajectory_is_causal():
+    """What the loop is given (``DesiredSamples.from_poses`` of the filter's poses: leg
+    lengths, and their velocities and accelerations by central differences) at step k uses
+    the vehicle's motion up to t_k only: the filter's pose at k + 1 is a function of its
+    state and input at k (D = 0). Two motions equal up to the sample at 0.6 s give the same
+    samples, to the bit, up to that step."""
+    from gsp_drake.geometry import GspGeometry
+    from gsp_drake.simulation.desired_trajectory import DesiredSamples
+
+    geometry = GspGeometry.default()
+    rng = np.random.default_rng(11)
+    time = _grid(1.2)
+    first = _at_rest(time) + rng.normal(0.0, [1.0, 1.0, 1.0, 0.1, 0.1, 0.1], (len(time), 6))
+    second = first.copy()
+    last = int(round(0.6 / H))
+    second[last + 1:] += rng.normal(0.0, 1.0, (len(time) - last - 1, 6))
+    a, b = (DesiredSamples.from_poses(geometry, simulate_cueing(
+        time, motion, time_step=H, home_position=geometry.home_position).pose, H)
+        for motion in (first, second))
+    for name in ("desired_leg_lengths", "desired_leg_velocities", "desired_leg_accelerations",
+                 "desired_pose"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.array_equal(x[:last + 1], y[:last + 1]), name
+        assert not np.array_equal(x[last + 1:], y[last + 1:]), name
+
+
 def test_pose_is_absolute_and_its_quaternion_is_its_rpy():
     time = _grid(3.0, 0.01)
     motion = _at_rest(time)

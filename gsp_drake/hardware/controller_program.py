@@ -8,8 +8,8 @@ which in the direct closed loop read the legs of t_k too (there Drake steps the 
 unrestricted update, before the discrete updates of the same time); Drake's Simulator
 advances the stack to t_k; the command is evaluated and published. A repeated status is
 answered again with the same command; an older one, a malformed one or one of another type
-is counted and not stepped on. Statuses that arrive late (more than ``status_expire`` behind
-the best transport delay seen) or are missing (a gap in the sequence numbers) are counted;
+is counted and not stepped on. Statuses that arrive late (more than ``status_expire`` after
+the one before it) or are missing (a gap in the sequence numbers) are counted;
 ``status_fault_limit`` of them in a row, or no status for ``status_timeout``, make the
 controller send ``hold`` and stop with a reason.
 """
@@ -39,6 +39,16 @@ from gsp_drake.simulation.lcm_link import (
 )
 from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.study.metrics import tracking_metrics
+
+
+class _Settable:
+    """A fixed input's value, set in place (a new FixValue per status costs twice as much)."""
+
+    def __init__(self, fixed):
+        self._fixed = fixed
+
+    def set_value(self, values):
+        self._fixed.GetMutableData().get_mutable_value().set_value(np.asarray(values))
 
 
 class LinkLostError(Exception):
@@ -88,6 +98,9 @@ class ControllerNode:
         self._lengths = self.diagram.GetInputPort("leg_lengths")
         self._velocities = self.diagram.GetInputPort("leg_velocities")
         self._forces = self.diagram.GetOutputPort("leg_force_command")
+        self._warm_up(geometry)
+        self._fixed_lengths = _Settable(self._lengths.FixValue(self.context, np.zeros(6)))
+        self._fixed_velocities = _Settable(self._velocities.FixValue(self.context, np.zeros(6)))
         self._inbox: list[tuple[bytes, float]] = []
         self._subscription = lcm.Subscribe(STATUS_CHANNEL, self._on_status)
         link = scenario.hardware
@@ -102,13 +115,27 @@ class ControllerNode:
             latency_s=np.zeros(capacity), fault_bits=np.zeros(capacity, dtype=np.int64))
         self.last_sequence = -1
         self._last_command = b""
-        self._best_delay = np.inf
+        self._previous_arrival = 0.0
         self._first_utime = None
-        self.counts = {"statuses": 0, "repeated": 0, "older": 0, "refused": 0, "late": 0,
+        self.counts = {"received": 0, "repeated": 0, "older": 0, "refused": 0, "late": 0,
                        "missed": 0}
         self._faults_in_row = 0
         self.station_stopping = False
         self.last_received = None
+
+    def _warm_up(self, geometry, steps: int = 50):
+        """Runs the stack for ``steps`` steps at home in a Context of its own, so that the
+        first status is not answered late by first calls (compiled kernels loaded, caches
+        allocated)."""
+        context = self.diagram.CreateDefaultContext()
+        self._lengths.FixValue(context, geometry.home_leg_lengths - geometry.leg_reading_offsets)
+        self._velocities.FixValue(context, np.zeros(6))
+        simulator = Simulator(self.diagram, context)
+        simulator.Initialize()
+        for k in range(1, steps + 1):
+            simulator.AdvanceTo(k * self.period)
+            self._forces.Eval(context)
+        encode_command(utime=0, status_sequence=0, leg_forces=np.zeros(6))
 
     def _on_status(self, data):
         self._inbox.append((data, time.perf_counter()))
@@ -126,7 +153,7 @@ class ControllerNode:
     def handle(self, data: bytes, received: float) -> int:
         """Answers the status ``data`` that arrived at ``received`` (``time.perf_counter``);
         1 if it stepped on it, else 0."""
-        self.counts["statuses"] += 1
+        self.counts["received"] += 1
         self.last_received = received
         status, why = decode_status(data)
         if status is None:
@@ -150,20 +177,20 @@ class ControllerNode:
             raise LinkLostError(f"a status at t = {k * self.period:.3f} s, past the scenario's "
                            f"{self.scenario.duration:g} s (give both programs the same "
                            "--duration)")
-        # Lateness: the transport delay over the best one seen (clocks need not agree).
-        delay = received - status.utime * 1e-6
-        self._best_delay = min(self._best_delay, delay)
+        # Late: more than status_expire after the status before it (the link stalled; the
+        # two programs' clocks need not agree). Missing: a gap in the sequence numbers.
         faulty = False
         if self.last_sequence >= 0 and k > self.last_sequence + 1:
             self.counts["missed"] += k - self.last_sequence - 1
             faulty = True
-        if delay - self._best_delay > self._expire:
+        if self.last_sequence > 0 and received - self._previous_arrival > self._expire:
             self.counts["late"] += 1
             faulty = True
+        self._previous_arrival = received
         t = k * self.period  # the station's periodic time, exactly as Drake computes it
         context = self.context
-        self._lengths.FixValue(context, status.leg_lengths)
-        self._velocities.FixValue(context, status.leg_velocities)
+        self._fixed_lengths.set_value(status.leg_lengths)
+        self._fixed_velocities.set_value(status.leg_velocities)
         if self.last_sequence < 0:
             context.SetTime(t)
             self.simulator.Initialize()

@@ -13,11 +13,14 @@ import os
 class RealtimeSettings:
     """``cpu``: pin the process to this CPU (None: leave it); ``priority``: SCHED_FIFO at this
     priority, 1-99 (None: the normal class); ``gc``: "freeze" (collect, freeze the survivors
-    and disable the collector for the loop), or "on" (Python's default)."""
+    and disable the collector for the loop), or "on" (Python's default); ``busy_wait``: spin
+    instead of sleeping between cycles (the station) or between statuses (the controller): no
+    wake-up latency, a whole CPU used."""
 
     cpu: int | None = None
     priority: int | None = None
     gc: str = "freeze"
+    busy_wait: bool = False
 
     def __post_init__(self):
         if self.cpu is not None and (isinstance(self.cpu, bool) or not isinstance(self.cpu, int)

@@ -45,6 +45,7 @@ from gsp_drake.simulation.lcm_link import (
     STATUS_CHANNEL,
     CommandGate,
     CommandSerializer,
+    EncodedSerializer,
     RealtimeClock,
     StatusSender,
     decode_command,
@@ -53,6 +54,9 @@ from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.simulation.station import LOOP_GAP_LIMIT_M, Station, add_station
 
 HANDSHAKE_PERIOD_S = 0.02
+# A station this many cycles behind the wall clock lets its time slip instead of catching up:
+# a burst of steps faster than real time would outrun its controller (commands expire).
+REBASE_CYCLES = 2
 
 
 @dataclasses.dataclass
@@ -117,8 +121,8 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
         builder.Connect(station.port(name), sender.GetInputPort(name))
     builder.Connect(station.port("status"), sender.station_status_input)
     builder.Connect(gate.link_status_output, sender.link_status_input)
-    publisher = builder.AddNamedSystem("status_publisher", LcmPublisherSystem.Make(
-        STATUS_CHANNEL, lcmt_gsp_status, interface, publish_period=h))
+    publisher = builder.AddNamedSystem("status_publisher", LcmPublisherSystem(
+        STATUS_CHANNEL, EncodedSerializer(), interface, publish_period=h))
     builder.Connect(sender.status_message_output, publisher.get_input_port())
     loggers = add_station_loggers(builder, scenario, station,
                                   leg_forces=gate.leg_force_command_output,
@@ -197,14 +201,26 @@ class StationRun:
             return False
         return True
 
-    def run_realtime(self, duration: float):
-        """Runs to ``duration`` paced at real time (Drake's Simulator), ending early on a stop
-        command or a divergence; Ctrl-C / SIGTERM end it (re-raised after ``finish``)."""
-        self.simulator.set_target_realtime_rate(1.0)
-        self.simulator.ResetStatistics()  # real time starts now, not at Initialize
-        if self.hardware.clock is not None:
-            self.hardware.clock.start()
-        self.advance_to(duration)
+    def run_realtime(self, duration: float, *, busy_wait: bool = False):
+        """Runs to ``duration`` paced at real time, one control period per step (the step to
+        t_(k+1) starts at wall time t_k), ending early on a stop command or a divergence.
+        ``busy_wait``: spin through the wait to each step instead of sleeping (a CPU of its
+        own: waking from sleep costs ~200 us here; see scripts/realtime_benchmark.py)."""
+        h = self.hardware.scenario.time_step
+        clock = self.hardware.clock or RealtimeClock()
+        clock.start()
+        sleep, now = time.sleep, time.perf_counter
+        for k in range(1, int(round(duration / h)) + 1):
+            deadline = clock.wall_of(k - 1, h)
+            left = deadline - now()
+            if left < -REBASE_CYCLES * h:  # stalled (the OS, a slow step): time slips, no
+                clock.slip(-left)          # burst of steps to catch up
+            while left > 0:
+                if not busy_wait:
+                    sleep(left)
+                left = deadline - now()
+            if not self.advance_to(k * h):
+                break
 
     def watch_for_stop(self):
         """Ends ``advance_to`` at the step a ``stop`` command arrives (a Simulator monitor)."""
@@ -222,7 +238,8 @@ class StationRun:
     def publish_last_status(self):
         """The last status: the current one with ``FAULT_STOPPING`` (a controller ends on it)."""
         sender = self.hardware.sender
-        message = sender.status_message_output.Eval(sender.GetMyContextFromRoot(self.context))
+        message = lcmt_gsp_status.decode(
+            sender.status_message_output.Eval(sender.GetMyContextFromRoot(self.context)))
         message.fault_bits |= lcmt_gsp_status.FAULT_STOPPING
         self.hardware.lcm.Publish(STATUS_CHANNEL, message.encode())
 

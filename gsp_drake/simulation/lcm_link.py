@@ -53,7 +53,7 @@ class Command:
 
     utime: int
     status_sequence: int
-    leg_forces: np.ndarray
+    leg_forces: np.ndarray  # read-only
     mode: int
 
 
@@ -65,6 +65,12 @@ class Received:
     serial: int = 0
     command: Command | None = None
     refused: str = ""
+
+    def __deepcopy__(self, memo):  # immutable: Drake copies abstract values every step
+        return self
+
+    def __copy__(self):
+        return self
 
 
 def decode_command(data: bytes) -> tuple[Command | None, str]:
@@ -82,6 +88,7 @@ def decode_command(data: bytes) -> tuple[Command | None, str]:
     forces = np.array(message.leg_forces, dtype=float)
     if not np.all(np.isfinite(forces)):
         return None, "non-finite forces"
+    forces.flags.writeable = False
     if message.mode not in MODES:
         return None, "unknown mode"
     return Command(int(message.utime), int(message.status_sequence), forces,
@@ -148,6 +155,24 @@ class CommandSerializer(SerializerInterface):
                               leg_forces=c.leg_forces, mode=c.mode)
 
 
+class EncodedSerializer(SerializerInterface):
+    """Drake's LcmPublisherSystem serializer for a message already encoded (``bytes`` on the
+    input port): Drake copies an abstract input every step, and a Python message object's copy
+    costs ~70 us where bytes cost nothing."""
+
+    def __init__(self):
+        SerializerInterface.__init__(self)
+
+    def CreateDefaultValue(self):
+        return AbstractValue.Make(b"")
+
+    def Deserialize(self, buffer, abstract_value):
+        abstract_value.set_value(bytes(buffer))
+
+    def Serialize(self, abstract_value):
+        return abstract_value.get_value()
+
+
 # CommandGate's discrete state, by name (one vector).
 _STATE = ["last_serial", "applied_sequence", "has_command", "sequence", "utime_s", "mode",
           *[f"force_{i}" for i in range(6)], "holding", *[f"hold_length_{i}" for i in range(6)],
@@ -196,10 +221,13 @@ class CommandGate(LeafSystem):
         initial = np.zeros(len(_STATE))
         initial[_S["applied_sequence"]] = -1.0
         self._state = self.DeclareDiscreteState(initial)
+        # The decision reads the time, the state and the message, not the legs: the plant's
+        # step (which changes the legs) does not make it compute again.
         self._decision = self.DeclareCacheEntry(
             "decision", ValueProducer(allocate=AbstractValue.Make(()).Clone,
                                       calc=self._calc_decision),
-            {self.all_sources_ticket()})
+            {self.time_ticket(), self.xd_ticket(), self.all_parameters_ticket(),
+             self.input_port_ticket(self.command_message_input.get_index())})
         self.leg_force_command_output = self.DeclareVectorOutputPort(
             "leg_force_command", 6, self._calc_force)
         self.link_status_output = self.DeclareVectorOutputPort(
@@ -210,7 +238,8 @@ class CommandGate(LeafSystem):
         value.set_value(self._decide(context))
 
     def _decide(self, context):
-        """(force, link_status, new state) at the context's time."""
+        """(the command's forces or None to hold, link_status, new state) at the context's
+        time. The hold's lengths are latched by the update (``_update``)."""
         x = context.get_discrete_state(self._state).get_value()
         new = x.copy()
         received = self.command_message_input.Eval(context)
@@ -251,15 +280,18 @@ class CommandGate(LeafSystem):
             bits |= lcmt_gsp_status.FAULT_COMMAND_REFUSED
         if bits & ~lcmt_gsp_status.FAULT_COMMAND_REFUSED:  # anything but a refusal: hold
             bits |= lcmt_gsp_status.FAULT_HOLD
-            force = self._hold(context, x, new)
+            force = None
             new[_S["hold_cycles"]] += 1
+            if not x[_S["holding"]]:  # the hold begins: from the last applied force
+                new[_S["holding"]] = 1.0
+                new[_HOLD_FORCE] = x[_LAST_FORCE]
             applied = -1.0
         else:
             new[_S["holding"]] = 0.0
             force = new[_FORCE].copy()
             new[_S["applied_sequence"]] = new[_S["sequence"]]
+            new[_LAST_FORCE] = force
             applied = new[_S["sequence"]]
-        new[_LAST_FORCE] = force
         refused = new[_S["refused_malformed"]] + new[_S["refused_nonfinite"]] + \
             new[_S["refused_stale"]]
         status = np.array([bits, applied, age, new[_S["holding"]], stop, refused,
@@ -267,29 +299,33 @@ class CommandGate(LeafSystem):
                            new[_S["refused_stale"]]])
         return force, status, new
 
-    def _hold(self, context, x, new):
-        """The drives' position loop: the last applied force, plus stiffness times the error to
-        the lengths latched when the hold began, minus damping times the velocity. A leg with
-        no reading (NaN) keeps its last force."""
+    def _calc_force(self, context, output: BasicVector):
+        """The command's forces, or the drives' position loop: the last applied force, plus
+        stiffness times the error to the lengths latched when the hold began (the lengths now,
+        at its first step), minus damping times the velocity. A leg with no reading (NaN)
+        keeps its last force."""
+        force, _, new = self._decision.Eval(context)
+        if force is not None:
+            output.SetFromVector(force)
+            return
         r = self.leg_lengths_input.Eval(context)
         v = self.leg_velocities_input.Eval(context)
-        if not x[_S["holding"]]:
-            new[_S["holding"]] = 1.0
-            new[_HOLD_LENGTH] = r
-            new[_HOLD_FORCE] = x[_LAST_FORCE]
-        correction = self._kp * (new[_HOLD_LENGTH] - r) - self._kd * v
+        x = context.get_discrete_state(self._state).get_value()
+        latched = x[_HOLD_LENGTH] if x[_S["holding"]] else r
+        correction = self._kp * (latched - r) - self._kd * v
         correction[~np.isfinite(correction)] = 0.0
-        return new[_HOLD_FORCE] + correction
-
-    def _calc_force(self, context, output: BasicVector):
-        output.SetFromVector(self._decision.Eval(context)[0])
+        output.SetFromVector(new[_HOLD_FORCE] + correction)
 
     def _calc_link_status(self, context, output: BasicVector):
         output.SetFromVector(self._decision.Eval(context)[1])
 
     def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
-            self._decision.Eval(context)[2])
+        x = context.get_discrete_state(self._state).get_value()
+        new = self._decision.Eval(context)[2]
+        if new[_S["holding"]] and not x[_S["holding"]]:
+            new = new.copy()  # the cached decision is not ours to change
+            new[_HOLD_LENGTH] = self.leg_lengths_input.Eval(context)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
 
     def counts(self, context) -> dict[str, int]:
         """The refusal and hold counts held in ``context`` (the gate's own Context)."""
@@ -310,24 +346,35 @@ class RealtimeClock:
         self._start = None
         self._missed = 0
         self._last_cycle = -1
+        self.slipped_s = 0.0
 
     def start(self):
         self._start = self._now()
         self._missed, self._last_cycle = 0, -1
+        self.slipped_s = 0.0
+
+    def wall_of(self, cycle: int, period: float) -> float:
+        """The wall time (``time.perf_counter``) at which ``cycle`` is due."""
+        return self._start + self.slipped_s + cycle * period
+
+    def slip(self, seconds: float):
+        """Lets the station's time fall ``seconds`` behind the wall clock for good."""
+        self.slipped_s += seconds
 
     def missed(self, t: float, cycle: int) -> int:
         """Missed cycles so far, counting ``cycle`` (at station time ``t``) once."""
         if self._start is not None and cycle > self._last_cycle:
             self._last_cycle = cycle
-            if self._now() - self._start > t:
+            if self._now() - self._start - self.slipped_s > t:
                 self._missed += 1
         return self._missed
 
 
 class StatusSender(LeafSystem):
-    """The station's ``lcmt_gsp_status`` at each step: the encoders, the drives' currents,
-    the fault bits (the gate's, a current-limited drive, a loop gap over ``gap_limit``), the
-    cycle count (time over ``period``) and the cycles a ``clock`` saw missed.
+    """The station's ``lcmt_gsp_status`` at each step, encoded (for ``EncodedSerializer``):
+    the encoders, the drives' currents, the fault bits (the gate's, a current-limited drive, a
+    loop gap over ``gap_limit``), the cycle count (time over ``period``) and the cycles a
+    ``clock`` saw missed.
 
     .. pydrake_system::
 
@@ -353,7 +400,7 @@ class StatusSender(LeafSystem):
         self.station_status_input = self.DeclareVectorInputPort("station_status", 12)
         self.link_status_input = self.DeclareVectorInputPort("link_status", len(LINK_STATUS))
         self.status_message_output = self.DeclareAbstractOutputPort(
-            "status_message", lambda: AbstractValue.Make(lcmt_gsp_status()), self._calc)
+            "status_message", lambda: AbstractValue.Make(b""), self._calc)
 
     def _calc(self, context, output):
         t = context.get_time()
@@ -373,7 +420,7 @@ class StatusSender(LeafSystem):
         message.fault_bits = bits
         message.cycle_count = cycle
         message.missed_cycles = self._clock.missed(t, cycle) if self._clock else 0
-        output.set_value(message)
+        output.set_value(message.encode())
 
 
 def check_lcm_url(url: str, *, allow_network: bool = False) -> str:

@@ -115,8 +115,9 @@ class HardwareLinkConfig:
 
     - ``command_expire`` (s): a command older than this (station time minus the answered
       status's time) is not applied: the drives hold the platform instead;
-    - ``status_expire`` (s): the controller counts a status that arrives later than this
-      behind the earliest-arriving one (its transport delay over the best seen);
+    - ``status_expire`` (s): the controller counts a status that arrives more than this
+      after the one before it as late (the link stalled: the two programs' clocks need not
+      agree, so the arrival gap is what it can measure);
     - ``status_fault_limit``: that many late or missing statuses in a row make the controller
       send ``hold`` and stop (exit 1);
     - ``status_timeout`` (s): no status for this long ends the controller (exit 1), and a
