@@ -13,6 +13,7 @@ from pydrake.lcm import DrakeLcm
 
 from gsp_drake import files
 from gsp_drake.control.registry import make_controller, read_parameters_file
+from gsp_drake.hardware.bus import Bus
 from gsp_drake.hardware.controller_program import ControllerNode, LinkLostError
 from gsp_drake.hardware.realtime import RealtimeSettings, realtime_settings
 from gsp_drake.hardware.station_program import StationRun, build_hardware_station
@@ -131,7 +132,7 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
     out = Path(out)
     lcm = DrakeLcm(scenario.lcm_url)
     hardware = build_hardware_station(scenario, lcm=lcm, realtime=True)
-    run = StationRun(hardware)
+    run = StationRun(hardware, count_bus=Bus(scenario.lcm_url))
     _watch(run)
     _say(f"station: {scenario.name} on {scenario.lcm_url}: publishing status 0, waiting up to "
          f"{wait:g} s for a controller (gsp-drake control --scenario ... on the same bus)")
@@ -209,8 +210,7 @@ def run_control(scenario: ScenarioConfig, controller, name: str, *, out: Path, w
     breaks (``LinkError``, after sending ``hold``); writes ``control.json`` (tracking as the
     controller saw it, its counts), ``control.npz`` and ``timing.json`` in ``out``."""
     out = Path(out)
-    lcm = DrakeLcm(scenario.lcm_url)
-    node = ControllerNode(scenario, controller, lcm=lcm, controller_name=name)
+    node = ControllerNode(scenario, controller, lcm=Bus(scenario.lcm_url), controller_name=name)
     link = scenario.hardware
     _say(f"control: {name} on {scenario.lcm_url}, waiting up to {wait:g} s for the station")
     failure = interrupted = None

@@ -18,11 +18,11 @@ import dataclasses
 import time
 
 import numpy as np
-from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from gsp_drake.control.base import LegController
+from gsp_drake.hardware.bus import Bus
 from gsp_drake.hardware.timing import Timing, timing_from
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.lcmtypes import lcmt_gsp_status
@@ -70,12 +70,12 @@ class ControllerRecord:
 
 
 class ControllerNode:
-    """The controller stack of ``scenario`` with ``controller`` behind the LCM link ``lcm``.
+    """The controller stack of ``scenario`` with ``controller`` on the bus ``lcm``.
     ``handle(data, received)`` answers one status (bytes, the wall time it arrived);
     ``poll(timeout_ms)`` delivers and answers what has arrived. ``realtime``: statuses come
     paced at real time, so one that arrives late is counted (stepped in lockstep, none is)."""
 
-    def __init__(self, scenario: ScenarioConfig, controller: LegController, *, lcm: DrakeLcm,
+    def __init__(self, scenario: ScenarioConfig, controller: LegController, *, lcm: Bus,
                  controller_name: str = "", realtime: bool = True):
         self.scenario = scenario
         self.controller_name = controller_name or type(controller).__name__
@@ -102,7 +102,7 @@ class ControllerNode:
         self._fixed_lengths = _Settable(self._lengths.FixValue(self.context, np.zeros(6)))
         self._fixed_velocities = _Settable(self._velocities.FixValue(self.context, np.zeros(6)))
         self._inbox: list[tuple[bytes, float]] = []
-        self._subscription = lcm.Subscribe(STATUS_CHANNEL, self._on_status)
+        lcm.subscribe(STATUS_CHANNEL, self._on_status)
         link = scenario.hardware
         self._expire = link.status_expire if realtime else np.inf
         self._fault_limit = link.status_fault_limit
@@ -143,7 +143,7 @@ class ControllerNode:
     def poll(self, timeout_ms: int = 0) -> int:
         """Delivers what has arrived (waiting up to ``timeout_ms``) and answers each status;
         the number answered. Raises ``LinkLostError`` past the fault limit (``hold`` sent)."""
-        self.lcm.HandleSubscriptions(timeout_ms)
+        self.lcm.handle(timeout_ms)
         answered = 0
         while self._inbox:
             data, received = self._inbox.pop(0)
@@ -166,7 +166,7 @@ class ControllerNode:
         if k == self.last_sequence:  # the station's start: status 0 again until answered
             self.counts["repeated"] += 1
             if self._last_command:
-                self.lcm.Publish(COMMAND_CHANNEL, self._last_command)
+                self.lcm.publish(COMMAND_CHANNEL, self._last_command)
             return 0
         if k < self.last_sequence:
             self.counts["older"] += 1
@@ -202,7 +202,7 @@ class ControllerNode:
         forces = self._forces.Eval(context)
         command = encode_command(utime=status.utime, status_sequence=k, leg_forces=forces,
                                  mode=MODE_RUN)
-        self.lcm.Publish(COMMAND_CHANNEL, command)
+        self.lcm.publish(COMMAND_CHANNEL, command)
         latency = time.perf_counter() - received
         self._last_command = command
         self.last_sequence = k
@@ -233,7 +233,7 @@ class ControllerNode:
     def send_hold(self):
         """Asks the station to hold the platform (answering the last status seen)."""
         k = max(self.last_sequence, 0)
-        self.lcm.Publish(COMMAND_CHANNEL, encode_command(
+        self.lcm.publish(COMMAND_CHANNEL, encode_command(
             utime=int(round(k * self.period * 1e6)), status_sequence=k,
             leg_forces=np.zeros(6), mode=MODE_HOLD))
 

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pydrake.lcm import DrakeLcm
 
 from gsp_drake.control.base import LegController
+from gsp_drake.hardware.bus import Bus
 from gsp_drake.hardware.controller_program import ControllerNode
 from gsp_drake.hardware.station_program import StationRun, build_hardware_station
 from gsp_drake.hardware.timing import Timing
@@ -37,7 +38,8 @@ def simulate_over_lcm(scenario: ScenarioConfig, controller: LegController, *,
     lcm = DrakeLcm("memq://")
     station = StationRun(build_hardware_station(scenario, lcm=lcm))
     station.watch_for_stop()
-    node = ControllerNode(scenario, controller, lcm=lcm, controller_name=controller_name,
+    node = ControllerNode(scenario, controller, lcm=Bus(drake_lcm=lcm),
+                          controller_name=controller_name,
                           realtime=False)
 
     def pump():

@@ -24,6 +24,7 @@ from pydrake.systems.primitives import VectorLogSink
 
 from gsp_drake.errors import DivergenceError
 from gsp_drake.geometry import GspGeometry
+from gsp_drake.hardware.bus import Bus
 from gsp_drake.hardware.timing import Timing, timing_from
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.lcmtypes import lcmt_gsp_status
@@ -138,25 +139,39 @@ class StationRun:
     controller's answer), then ``advance_to`` (stepped, e.g. over memq) or ``run_realtime``,
     then ``finish`` (the last status, the run's signals and timing)."""
 
-    def __init__(self, hardware: HardwareStation, context: Context | None = None):
+    def __init__(self, hardware: HardwareStation, context: Context | None = None, *,
+                 count_bus: Bus | None = None):
         self.hardware = hardware
         self.context = context or hardware.default_context()
         self.simulator = Simulator(hardware.diagram, self.context)
         ApplySimulatorConfig(hardware.scenario.simulator_config, self.simulator)
         self._answered = False
         self._commands = 0
-        # A second subscription (the subscriber keeps the newest message only): counts every
-        # command and tells the start that a controller answered.
-        self._subscription = hardware.lcm.Subscribe(COMMAND_CHANNEL, self._on_command)
+        self._refused: dict[str, int] = {}
+        # A second subscription (Drake's subscriber keeps the newest message only): counts
+        # every command, refusals by reason, and tells the start that a controller answered.
+        # Over UDP on a bus of its own (``count_bus``: a DrakeLcm Python subscription holds
+        # one message between reads), pumped every cycle.
+        self._count_bus = count_bus
+        if count_bus is not None:
+            count_bus.subscribe(COMMAND_CHANNEL, self._on_command)
+        else:
+            hardware.lcm.Subscribe(COMMAND_CHANNEL, self._on_command)
         self.failure: DivergenceError | None = None
         self.stop_reason = ""
         self.wall_time_s = 0.0
 
     def _on_command(self, data):
         self._commands += 1
-        if not self._answered:
-            command, _ = decode_command(data)
-            self._answered = command is not None and command.status_sequence == 0
+        command, why = decode_command(data)
+        if command is None:
+            self._refused[why] = self._refused.get(why, 0) + 1
+        elif not self._answered:
+            self._answered = command.status_sequence == 0
+
+    def _count(self):
+        if self._count_bus is not None:
+            self._count_bus.handle(0)
 
     @property
     def time(self) -> float:
@@ -178,6 +193,7 @@ class StationRun:
                 pump()
             else:
                 self.hardware.lcm.HandleSubscriptions(int(HANDSHAKE_PERIOD_S * 1000))
+            self._count()
             if self._answered or time.monotonic() > deadline:
                 break
             publisher.ForcedPublish(publisher_context)
@@ -219,6 +235,7 @@ class StationRun:
                 if not busy_wait:
                     sleep(left)
                 left = deadline - now()
+            self._count()
             if not self.advance_to(k * h):
                 break
 
@@ -266,7 +283,9 @@ class StationRun:
         started = np.flatnonzero(applied >= 0)
         counts = self.hardware.gate.counts(self.hardware.gate.GetMyContextFromRoot(self.context))
         clock = self.hardware.clock
+        self._count()
         notes = {"commands_received": self._commands,
+                 "commands_refused_on_bus": dict(sorted(self._refused.items())),
                  "station_missed_realtime_cycles":
                      int(clock.missed(-np.inf, -1)) if clock else 0,
                  **counts, "stop_reason": self.stop_reason or "duration reached"}
