@@ -119,6 +119,28 @@ class GspGeometry:
     (what kinematic calibration identifies; zero by default). Every field left out takes its
     value from the paper's Table 1 (models/gsp_table1.yaml). Arrays are stored read-only, in
     metres, kilograms and newtons.
+
+    Attributes:
+        base_points: (6, 3) the universal joints' centres p_BoAi_B (m).
+        platform_points: (6, 3) the ball joints' centres p_PoBi_P (m).
+        home_position: (3,) the platform origin at home, p_BoPo_B (m); the platform is level.
+        platform_mass: the platform's mass (kg).
+        platform_inertia: (3,) its principal moments of inertia (kg m²).
+        leg_section_mass: each leg section's mass (kg).
+        leg_section_com_offset: a section's centre of mass from its outer joint (m).
+        leg_section_inertia: (3,) a section's moments of inertia (kg m²).
+        leg_section_length: a section's length (m; visual only).
+        stroke_limits: (2,) the shortest and longest leg length (m).
+        max_leg_force: the legs' effort limit (N).
+        max_universal_angle_deg: the largest universal-joint deflection (None: no limit).
+        max_ball_angle_deg: the largest ball-joint deflection (None: no limit).
+        min_leg_distance: the smallest distance between two legs' axes (m; None: no limit).
+        leg_reading_offsets: (6,) true length = reading + offset (m).
+
+    Raises:
+        ValueError: naming the field: a wrong shape, NaN, a non-positive mass, collinear
+            joints, a home pose outside the stroke or with a leg Jacobian condition number
+            above ``HOME_CONDITION_LIMIT``.
     """
 
     base_points: np.ndarray = _table1_field("base_points")
@@ -214,25 +236,50 @@ class GspGeometry:
                                  "the home pose")
 
     @classmethod
-    def default(cls):
-        """The platform of the paper's Table 1, with our home pose and stroke."""
+    def default(cls) -> "GspGeometry":
+        """The platform of the paper's Table 1, with our home pose and stroke.
+
+        Returns:
+            The Table 1 geometry (models/gsp_table1.yaml).
+        """
         return cls()
 
     @classmethod
-    def from_yaml(cls, path):
-        """Loads a geometry file; fields it leaves out take the Table 1 values. ValueError
-        naming the file and the field for a file or a platform that cannot be used."""
+    def from_yaml(cls, path: str | Path) -> "GspGeometry":
+        """Loads a geometry file; fields it leaves out take the Table 1 values.
+
+        Args:
+            path: a YAML file with the keys of models/gsp_table1.yaml (aliases refused).
+
+        Returns:
+            The geometry.
+
+        Raises:
+            ValueError: naming the file and the field, for a file or a platform that cannot
+                be used.
+        """
         fields = _read_geometry_file(path)
         try:
             return cls(**fields)
         except ValueError as error:
             raise ValueError(f"geometry file {path}: {error}") from None
 
-    def with_mass_scale(self, scale):
-        """The same platform with every mass and rotational inertia (platform and leg
-        sections) times ``scale``: the simulated plant of a mass-mismatch scenario. Each body
-        keeps its unit inertia I · (1/m), computed as Drake's parser does, so the plant equals
-        the nominal one with its masses scaled in a Context to the last bit."""
+    def with_mass_scale(self, scale: float) -> "GspGeometry":
+        """The same platform with every mass and rotational inertia times ``scale``.
+
+        The simulated plant of a mass-mismatch scenario (platform and leg sections). Each
+        body keeps its unit inertia I · (1/m), computed as Drake's parser does, so the plant
+        equals the nominal one with its masses scaled in a Context to the last bit.
+
+        Args:
+            scale: the factor, positive and finite.
+
+        Returns:
+            A new geometry.
+
+        Raises:
+            ValueError: ``scale`` is not positive and finite.
+        """
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"mass scale must be positive and finite, got {scale}")
         platform_mass = scale * self.platform_mass
@@ -245,7 +292,8 @@ class GspGeometry:
             * leg_section_mass)
 
     @property
-    def home_quaternion(self):
+    def home_quaternion(self) -> np.ndarray:
+        """The home orientation (1, 0, 0, 0): level (w, x, y, z)."""
         return np.array([1.0, 0.0, 0.0, 0.0])
 
     @property
@@ -258,26 +306,39 @@ class GspGeometry:
         return float(sigma[0] / sigma[-1]) if sigma[-1] > 0 else np.inf
 
     @property
-    def home_leg_lengths(self):
+    def home_leg_lengths(self) -> np.ndarray:
+        """The six leg lengths at the home pose (m)."""
         return np.linalg.norm(self.home_position + self.platform_points - self.base_points, axis=1)
 
-    def to_dict(self):
-        """Plain-list form of every field (for YAML/JSON and for storing beside a model)."""
+    def to_dict(self) -> dict:
+        """Every field in plain form, for YAML/JSON and for storing beside a model.
+
+        Returns:
+            Field name -> value (arrays as nested lists).
+        """
         out = {}
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             out[field.name] = value.tolist() if isinstance(value, np.ndarray) else value
         return out
 
-    def arrays(self):
-        """Every field as a flat float array, in field order (for storing with a model)."""
+    def arrays(self) -> np.ndarray:
+        """Every field as one flat float array, for storing with a model.
+
+        Returns:
+            The fields' values in field order (None as NaN).
+        """
         return np.concatenate(
             [np.ravel(np.nan if getattr(self, field.name) is None else getattr(self, field.name))
              for field in dataclasses.fields(self)]
         )
 
-    def fingerprint(self):
-        """A short hash that changes whenever any field changes."""
+    def fingerprint(self) -> str:
+        """A short hash that changes whenever any field changes.
+
+        Returns:
+            16 hex digits of the SHA-256 of ``arrays`` (rounded to 1e-12).
+        """
         return hashlib.sha256(np.round(self.arrays(), 12).tobytes()).hexdigest()[:16]
 
     def __eq__(self, other):

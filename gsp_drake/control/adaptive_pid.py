@@ -4,6 +4,7 @@ the gradient (MIT) rule)."""
 import dataclasses
 
 import numpy as np
+from pydrake.systems.framework import Context
 
 from gsp_drake.control.base import (
     ControllerParameters,
@@ -14,7 +15,16 @@ from gsp_drake.control.base import (
 
 @dataclasses.dataclass
 class AdaptivePidParameters(ControllerParameters):
-    """Initial gains kp, ki, kd and the adaptation rates γ_p, γ_i, γ_d."""
+    """Initial gains and adaptation rates of the adaptive PID (every value >= 0).
+
+    Attributes:
+        kp: initial proportional gain (N/m).
+        ki: initial integral gain (N/(m s)).
+        kd: initial derivative gain (N s/m).
+        gamma_p: adaptation rate γ_p of K_p.
+        gamma_i: adaptation rate γ_i of K_i.
+        gamma_d: adaptation rate γ_d of K_d.
+    """
 
     kp: float = 500.0
     ki: float = 1.0
@@ -23,7 +33,7 @@ class AdaptivePidParameters(ControllerParameters):
     gamma_i: float = 1000.0
     gamma_d: float = 500.0
 
-    def validate(self):
+    def validate(self) -> None:
         check_nonnegative(**dataclasses.asdict(self))
 
 
@@ -38,11 +48,16 @@ class AdaptivePidController(PeriodicLegController):
     plant advances its state in an unrestricted update, which Drake runs before the discrete
     updates of the same time, so the update at t_n integrates the legs of t_(n+1) against the
     desired sample of t_n: ``errors``, not the sliding modes' advanced ``next_errors``.)
+
+    Args:
+        parameters: the initial gains and rates; default ``AdaptivePidParameters()``.
+        period: the update period (s); None: the closed loop's time step.
     """
 
     uses_model = False
 
-    def __init__(self, parameters=None, period=None):
+    def __init__(self, parameters: AdaptivePidParameters | None = None,
+                 period: float | None = None):
         super().__init__(parameters or AdaptivePidParameters())
         p = self.parameters
         self._declare_periodic_state(self._initial_state(np.array([p.kp, p.ki, p.kd])), period)
@@ -56,7 +71,7 @@ class AdaptivePidController(PeriodicLegController):
         gains = np.array([p[slot["kp"]], p[slot["ki"]], p[slot["kd"]]])
         discrete_state.get_mutable_vector(self._state).SetFromVector(self._initial_state(gains))
 
-    def forces(self, context, e1, e2):
+    def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
         x = context.get_discrete_state(self._state).get_value()
         integral, kp, ki, kd = x[:6], x[6:12], x[12:18], x[18:]
         return -(kp * e1 + ki * integral + kd * e2)

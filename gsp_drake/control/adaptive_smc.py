@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 from numba import njit
+from pydrake.systems.framework import Context
 
 from gsp_drake.control.base import (
     ControllerParameters,
@@ -42,6 +43,15 @@ class AdaptiveSmcParameters(ControllerParameters):
     on the surface. ``gain_ceiling`` = 350: Levant's α for the step seen within one 1 ms sample
     (55 m/s² / 1 ms = 5.5e4 m/s³ → 1.5 √5.5e4 = 352), a gain that step never needs. (Shtessel
     et al. push α back up at a small rate η below their floor α_m; here α is held at it.)
+
+    Attributes:
+        c: surface slope (1/s): s = e2 + c e1.
+        rate: the gain's rate of change (1/s).
+        epsilon: β = 2 ``epsilon`` α.
+        band: the band on |s| (m/s) outside which α rises.
+        initial_gain: α at the start of a run.
+        gain_floor: the smallest α.
+        gain_ceiling: the largest α.
     """
 
     c: float = 100.0
@@ -52,7 +62,7 @@ class AdaptiveSmcParameters(ControllerParameters):
     gain_floor: float = 4.7
     gain_ceiling: float = 350.0
 
-    def validate(self):
+    def validate(self) -> None:
         check_positive(c=self.c, rate=self.rate, epsilon=self.epsilon, band=self.band,
                        gain_floor=self.gain_floor, gain_ceiling=self.gain_ceiling,
                        initial_gain=self.initial_gain)
@@ -114,6 +124,10 @@ class AdaptiveSmcController(PeriodicLegController):
     ``initial_gain`` at initialization (every run starts from them), updated every ``period``
     s; ``period=None`` takes the closed loop's time step.
 
+    Args:
+        parameters: the adaptation's parameters; default ``AdaptiveSmcParameters()``.
+        period: the update period of w and α (s); None: the closed loop's time step.
+
     .. pydrake_system::
 
         name: AdaptiveSmcController
@@ -143,19 +157,33 @@ class AdaptiveSmcController(PeriodicLegController):
     def _initial_state(gain):
         return np.concatenate([np.zeros(6), np.full(6, gain)])
 
-    def integral(self, context) -> np.ndarray:
-        """The integral terms w (m/s², six) in the controller's ``context``."""
+    def integral(self, context: Context) -> np.ndarray:
+        """The integral terms w in the controller's ``context``.
+
+        Args:
+            context: the controller's own Context.
+
+        Returns:
+            w (m/s², six).
+        """
         return context.get_discrete_state(self._state).get_value()[:6]
 
-    def gain(self, context) -> np.ndarray:
-        """The adapted gains α (six) in the controller's ``context``."""
+    def gain(self, context: Context) -> np.ndarray:
+        """The adapted gains α in the controller's ``context``.
+
+        Args:
+            context: the controller's own Context.
+
+        Returns:
+            α (six).
+        """
         return context.get_discrete_state(self._state).get_value()[6:]
 
     def _initialize(self, context, discrete_state):
         gain = self.parameter_vector(context)[self.slots["initial_gain"]]
         discrete_state.get_mutable_vector(self._state).SetFromVector(self._initial_state(gain))
 
-    def forces(self, context, e1, e2):
+    def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
         model = self.dynamics(context)
         return adaptive_smc_forces(e1, e2, model.A, model.B_rdot + model.C,
                                    self.desired_leg_accelerations_input.Eval(context),

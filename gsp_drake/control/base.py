@@ -13,7 +13,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 from numba import njit
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from gsp_drake.errors import DivergenceError, shorten
 from gsp_drake.model.dynamics import LegSpaceTerms
@@ -78,21 +78,41 @@ class ControllerParameters:
     its place in the vector, derived from the fields once per class, so a field added anywhere
     moves no other parameter; ``slot_index`` gives a compiled kernel the places it needs."""
 
-    def validate(self):
-        pass
+    def validate(self) -> None:
+        """Checks the values (a subclass does; the base accepts anything).
+
+        Raises:
+            ValueError: naming the field and its value.
+        """
 
     @classmethod
-    def numeric_fields(cls):
+    def numeric_fields(cls) -> list[dataclasses.Field]:
+        """The dataclass fields held in the Context (every field not marked ``fixed``).
+
+        Returns:
+            The fields, in declaration order.
+        """
         return [f for f in dataclasses.fields(cls) if not f.metadata.get("fixed")]
 
     @classmethod
-    def names(cls):
+    def names(cls) -> list[str]:
+        """The names of ``numeric_fields``.
+
+        Returns:
+            Field names, in declaration order.
+        """
         return [f.name for f in cls.numeric_fields()]
 
     @classmethod
     def slots(cls) -> Mapping[str, int | slice]:
-        """Numeric field name -> its place in the parameter vector: an index, or a slice of six
-        for a ``per_leg`` field (computed from the fields once per class, read-only)."""
+        """Each numeric field's place in the parameter vector.
+
+        Computed from the fields once per class.
+
+        Returns:
+            A read-only mapping of field name to an index, or to a slice of six for a
+            ``per_leg`` field.
+        """
         slots = _SLOTS.get(cls)
         if slots is None:
             found, k = {}, 0
@@ -108,10 +128,20 @@ class ControllerParameters:
 
     @classmethod
     def slot_index(cls, *names: str, per_leg: Iterable[str] = ()) -> np.ndarray:
-        """The places of ``names`` in the vector (a per-leg field: its first of six) as an int64
-        array, in the order given, for a compiled law that reads ``parameters[index[i]]``.
-        ``per_leg`` names the fields the law reads six of; ValueError if a name is not a
-        numeric field of ``cls`` or is per-leg where the law reads one value (or the reverse)."""
+        """The places of ``names`` in the vector, for a compiled law.
+
+        Args:
+            *names: numeric fields, in the order the law reads them.
+            per_leg: the fields among ``names`` the law reads six values of.
+
+        Returns:
+            An int64 array: each name's index (a per-leg field: its first of six), so the law
+            reads ``parameters[index[i]]``.
+
+        Raises:
+            ValueError: a name is not a numeric field of ``cls``, or is per-leg where the law
+                reads one value (or the reverse).
+        """
         slots, per_leg = cls.slots(), set(per_leg)
         index = []
         for name in names:
@@ -125,7 +155,16 @@ class ControllerParameters:
             index.append(slot.start if isinstance(slot, slice) else slot)
         return np.array(index, dtype=np.int64)
 
-    def to_vector(self):
+    def to_vector(self) -> np.ndarray:
+        """The numeric fields as the Context's parameter vector (``slots`` says where).
+
+        Returns:
+            A float array; a ``per_leg`` field given as one number takes six equal slots.
+
+        Raises:
+            ValueError: a per-leg field is neither one value nor six, or a field is not a
+                number.
+        """
         values = []
         for f in self.numeric_fields():
             value = getattr(self, f.name)
@@ -142,8 +181,15 @@ class ControllerParameters:
                 values.append(float(number))
         return np.array(values)
 
-    def from_vector(self, vector):
-        """A copy of these parameters with the numeric fields read from ``vector``."""
+    def from_vector(self, vector: np.ndarray) -> "ControllerParameters":
+        """A copy of these parameters with the numeric fields read from ``vector``.
+
+        Args:
+            vector: a parameter vector, as ``to_vector`` makes it.
+
+        Returns:
+            A new dataclass of the same type (the ``fixed`` fields kept).
+        """
         changes, slots = {}, self.slots()
         for f in self.numeric_fields():
             slot = slots[f.name]
@@ -171,6 +217,13 @@ class LegController(LeafSystem):
     takes ``slot_index``'s places), ``set_parameters(context, kp=...)`` between runs, so that
     one Diagram serves runs with other gains.
 
+    Args:
+        parameters: the controller's parameters dataclass, held in the Context; None: no
+            Context parameters.
+
+    Raises:
+        ValueError: ``parameters.validate`` refuses them.
+
     .. pydrake_system::
 
         name: LegController
@@ -187,7 +240,7 @@ class LegController(LeafSystem):
 
     uses_model = True  # False: the closed loop leaves out the FK estimator and the model
 
-    def __init__(self, parameters=None):
+    def __init__(self, parameters: ControllerParameters | None = None):
         super().__init__()
         self.parameters = parameters
         self._parameter_index = None
@@ -210,49 +263,103 @@ class LegController(LeafSystem):
         self.leg_forces_output = self.DeclareVectorOutputPort(
             "leg_forces", 6, self._calc_forces, prerequisites_of_calc={self.all_sources_ticket()})
 
-    def bind_time_step(self, time_step):
-        """Called with the loop's time step before the Diagram is built, when the closed
-        loop adds the controller to its controller stack (a controller with periodic updates
-        declares them here)."""
+    def bind_time_step(self, time_step: float) -> None:
+        """Called with the loop's time step before the Diagram is built.
 
-    def errors(self, context):
+        The closed loop calls it when it adds the controller to its controller stack; a
+        controller with periodic updates declares them here.
+
+        Args:
+            time_step: the loop's period (s).
+        """
+
+    def errors(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """The leg errors at ``context``'s time.
+
+        Args:
+            context: the controller's own Context.
+
+        Returns:
+            (e1, e2) = (r - r_g, ṙ - ṙ_g), six each (m, m/s).
+        """
         e1 = self.leg_lengths_input.Eval(context) - self.desired_leg_lengths_input.Eval(context)
         e2 = self.leg_velocities_input.Eval(context) - \
             self.desired_leg_velocities_input.Eval(context)
         return e1, e2
 
-    def next_errors(self, context, period):
-        """The errors of the next sample, as a periodic update at t_n needs them: in the closed
-        loop Drake advances the discrete plant (an unrestricted update) before the other
-        discrete updates of the same t_n, so an update reads the legs of t_(n+1) against the
-        desired sample of t_n. Here that sample is advanced by ``period`` through its Taylor
-        polynomial (error <= jerk h³/6, ~1e-9 m in the shipped cases); an integral of
-        ``errors`` instead would hold the legs one step behind the trajectory (e1 = -h ṙ_g)."""
+    def next_errors(self, context: Context, period: float) -> tuple[np.ndarray, np.ndarray]:
+        """The errors of the next sample, as a periodic update at t_n needs them.
+
+        In the closed loop Drake advances the discrete plant (an unrestricted update) before
+        the other discrete updates of the same t_n, so an update reads the legs of t_(n+1)
+        against the desired sample of t_n. Here that sample is advanced by ``period`` through
+        its Taylor polynomial (error <= jerk h³/6, ~1e-9 m in the shipped cases); an integral
+        of ``errors`` instead would hold the legs one step behind the trajectory
+        (e1 = -h ṙ_g).
+
+        Args:
+            context: the controller's own Context.
+            period: how far to advance the desired sample (s): the update's period.
+
+        Returns:
+            (e1, e2), six each (m, m/s).
+        """
         return next_sample_errors(
             self.leg_lengths_input.Eval(context), self.leg_velocities_input.Eval(context),
             self.desired_leg_lengths_input.Eval(context),
             self.desired_leg_velocities_input.Eval(context),
             self.desired_leg_accelerations_input.Eval(context), period)
 
-    def dynamics(self, context):
-        """The nominal model at the estimated state (``LegSpaceTerms``)."""
+    def dynamics(self, context: Context) -> LegSpaceTerms:
+        """The nominal model at the estimated state.
+
+        Args:
+            context: the controller's own Context.
+
+        Returns:
+            A0, B0 ṙ and C0 of the leg-space model (from the ``leg_space_dynamics`` port).
+        """
         return self.leg_space_dynamics_input.Eval(context)
 
-    def parameter_vector(self, context):
-        """The numeric parameters in ``context``, in the order of ``parameters``' fields: read
-        them through ``self.slots``, never by position."""
+    def parameter_vector(self, context: Context) -> np.ndarray:
+        """The numeric parameters held in ``context``.
+
+        Args:
+            context: the controller's own Context.
+
+        Returns:
+            The parameter vector; read it through ``self.slots``, never by position.
+        """
         return context.get_numeric_parameter(self._parameter_index).value()
 
-    def get_parameters(self, root_context):
-        """The parameters dataclass as held in the Diagram's ``root_context``."""
+    def get_parameters(self, root_context: Context) -> ControllerParameters:
+        """The parameters dataclass as held in the Diagram's ``root_context``.
+
+        Args:
+            root_context: the Context of the Diagram that holds this controller.
+
+        Returns:
+            A new parameters dataclass with the Context's values.
+
+        Raises:
+            ValueError: the controller has no Context parameters.
+        """
         self._require_parameters()
         own = self.GetMyContextFromRoot(root_context)
         return self.parameters.from_vector(self.parameter_vector(own))
 
-    def set_parameters(self, root_context, **changes):
-        """Changes parameters in the Diagram's ``root_context`` (e.g.
-        ``set_parameters(context, kp=800.0)``) after validating them; ValueError names an
-        unknown or bad one."""
+    def set_parameters(self, root_context: Context, **changes: float | list[float]) -> None:
+        """Changes parameters in the Diagram's ``root_context``, after validating them.
+
+        Example: ``controller.set_parameters(context, kp=800.0)``.
+
+        Args:
+            root_context: the Context of the Diagram that holds this controller.
+            **changes: parameter name -> its new value (six values for a per-leg one).
+
+        Raises:
+            ValueError: naming an unknown parameter or a bad value.
+        """
         self._require_parameters()
         known = type(self.parameters).names()
         unknown = sorted(set(changes) - set(known))
@@ -278,7 +385,18 @@ class LegController(LeafSystem):
                            context.get_time(), "leg_forces")
         output.SetFromVector(f)
 
-    def forces(self, context, e1, e2):
+    def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
+        """The control law: what a subclass implements.
+
+        Args:
+            context: the controller's own Context (its ports, parameters and state).
+            e1: r - r_g, the six leg-length errors (m).
+            e2: ṙ - ṙ_g, the six leg-velocity errors (m/s).
+
+        Returns:
+            The six leg forces (N, positive extends the leg); a non-finite force stops the
+            run as diverged.
+        """
         raise NotImplementedError
 
 

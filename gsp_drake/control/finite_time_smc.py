@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 from numba import njit
+from pydrake.systems.framework import Context
 
 from gsp_drake.control.base import (
     ControllerParameters,
@@ -22,8 +23,16 @@ LAW_PARAMETERS = ("d0", "k", "m", "n", "h", "delta")
 I_D0, I_K, I_M, I_N, I_H, I_DELTA = range(len(LAW_PARAMETERS))
 
 
-def signed_power(x, p):
-    """x^p for the paper's fractional powers: sign(x) |x|^p."""
+def signed_power(x: np.ndarray | float, p: float) -> np.ndarray | float:
+    """x^p for the paper's fractional powers: sign(x) |x|^p.
+
+    Args:
+        x: the base (any shape).
+        p: the exponent.
+
+    Returns:
+        sign(x) |x|^p, elementwise.
+    """
     return np.sign(x) * np.abs(x) ** p
 
 
@@ -31,7 +40,17 @@ def signed_power(x, p):
 class FiniteTimeSmcParameters(ControllerParameters):
     """The proposed controller's parameters (Case 1, reused in Cases 2-3). ``m``, ``n``:
     positive odd integers with 1 < m/n < 2; ``h``: surface gains (one value or six);
-    ``switching`` "sign" or "saturation" (with boundary ``delta``) is fixed at build time."""
+    ``switching`` "sign" or "saturation" (with boundary ``delta``) is fixed at build time.
+
+    Attributes:
+        d0: switching gain (m/s², the bound on the perturbation the law rejects).
+        k: gain of the surface term k s.
+        m: numerator of the fractional power m/n (odd).
+        n: denominator of the fractional power m/n (odd).
+        h: surface gain, one value or six (per leg), > 0.
+        delta: the saturation's boundary layer (with ``switching="saturation"``), > 0.
+        switching: "sign" or "saturation"; fixed when the controller is built.
+    """
 
     d0: float = 48.0
     k: float = 100.0
@@ -41,7 +60,7 @@ class FiniteTimeSmcParameters(ControllerParameters):
     delta: float = 1e-6
     switching: str = fixed("sign")
 
-    def validate(self):
+    def validate(self) -> None:
         for name in ("m", "n"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or \
@@ -96,14 +115,18 @@ class FiniteTimeSmcController(LegController):
         f = -A0 (M + G) - A0 (d0 sign(Λ s) + k s),   Λ = h |e2|^{m/n - 1}         (Eq. 30)
 
     ``switching="saturation"`` replaces sign(x) with clip(x / δ, -1, 1).
+
+    Args:
+        parameters: the law's parameters; default ``FiniteTimeSmcParameters()`` (the
+            paper's).
     """
 
-    def __init__(self, parameters=None):
+    def __init__(self, parameters: FiniteTimeSmcParameters | None = None):
         super().__init__(parameters or FiniteTimeSmcParameters())
         self._saturation = self.parameters.switching == "saturation"
         self._index = type(self.parameters).slot_index(*LAW_PARAMETERS, per_leg=("h",))
 
-    def forces(self, context, e1, e2):
+    def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
         model = self.dynamics(context)
         return finite_time_forces(e1, e2, model.A, model.B_rdot + model.C,
                                   self.desired_leg_accelerations_input.Eval(context),

@@ -42,7 +42,16 @@ COLOR_CYCLE = ("tab:olive", "tab:cyan", "tab:gray", "navy", "gold", "teal", "cri
 @dataclasses.dataclass(frozen=True)
 class ControllerEntry:
     """One controller: ``build(parameters)`` (or ``build()`` without a ``parameters_type``)
-    makes it; ``defaults`` are settings this entry fixes on top of the dataclass defaults."""
+    makes it; ``defaults`` are settings this entry fixes on top of the dataclass defaults.
+
+    Attributes:
+        name: the reference it is resolved by.
+        label: its name in the paper's tables and the plots' legends.
+        color: the matplotlib colour of its curves.
+        parameters_type: its ``ControllerParameters`` dataclass (None: no parameters).
+        build: the ``LegController`` subclass.
+        defaults: settings over the dataclass defaults (e.g. ``switching: saturation``).
+    """
 
     name: str  # the reference it is resolved by
     label: str  # as in the paper's tables and the plots' legends
@@ -52,25 +61,48 @@ class ControllerEntry:
     defaults: dict = dataclasses.field(default_factory=dict)
 
     def parameter_names(self) -> list[str]:
-        """Every field of the parameters dataclass ([] without one)."""
+        """Every field of the parameters dataclass.
+
+        Returns:
+            The field names ([] without a parameters dataclass).
+        """
         if self.parameters_type is None:
             return []
         return [f.name for f in dataclasses.fields(self.parameters_type)]
 
     def parameter_types(self) -> dict[str, typing.Any]:
-        """Field name -> type hint of the parameters dataclass ({} without one)."""
+        """The type hint of each field of the parameters dataclass.
+
+        Returns:
+            Field name -> type hint ({} without a parameters dataclass).
+        """
         if self.parameters_type is None:
             return {}
         hints = typing.get_type_hints(self.parameters_type)
         return {name: hints[name] for name in self.parameter_names()}
 
     def default_parameters(self) -> ControllerParameters | None:
+        """The parameters this entry builds its controller with when given none.
+
+        Returns:
+            The dataclass with this entry's ``defaults`` (None without a parameters type).
+        """
         return None if self.parameters_type is None else self.parameters_type(**self.defaults)
 
-    def parameters(self, **values) -> ControllerParameters | None:
-        """The parameters dataclass with ``values`` over the defaults, validated, without
-        building the controller (a LeafSystem costs memory that Drake keeps): ValueError
-        names the controller and the parameter."""
+    def parameters(self, **values: typing.Any) -> ControllerParameters | None:
+        """The parameters dataclass with ``values`` over the defaults, validated.
+
+        The controller is not built (a LeafSystem costs memory that Drake keeps).
+
+        Args:
+            **values: parameter name -> value.
+
+        Returns:
+            The validated dataclass (None for a controller without parameters).
+
+        Raises:
+            ValueError: naming the controller and the parameter.
+        """
         if self.parameters_type is None:
             if values:
                 raise ValueError(
@@ -113,14 +145,24 @@ class ControllerEntry:
             raise ValueError(f"controller {self.name!r}: {one_line(error)}") from None
         return parameters
 
-    def make(self, **parameters) -> LegController:
-        """A new controller; ``parameters`` override the defaults (ValueError if unknown or
-        invalid)."""
+    def make(self, **parameters: typing.Any) -> LegController:
+        """A new controller.
+
+        Args:
+            **parameters: values over the defaults.
+
+        Returns:
+            The controller (a new LeafSystem).
+
+        Raises:
+            ValueError: an unknown or invalid parameter.
+        """
         values = self.parameters(**parameters)
         return self.build() if values is None else self.build(values)
 
     @property
     def uses_model(self) -> bool:
+        """Whether the controller needs the FK estimator and the leg-space model."""
         return self.build.uses_model
 
 
@@ -138,7 +180,8 @@ CONTROLLERS = {entry.name: entry for entry in (
                     SuperTwistingController),
     ControllerEntry("adaptive_smc", "ASTA", "tab:pink", AdaptiveSmcParameters,
                     AdaptiveSmcController),
-)}  # the shipped controllers, by name
+)}
+"""The shipped controllers by name (the paper's five, then two beyond the paper)."""
 
 _registered: dict[str, ControllerEntry] = {}  # register_controller's, in order
 _entry_points: dict[str, importlib.metadata.EntryPoint] | None = None  # read once, lazily
@@ -188,8 +231,11 @@ def _load_entry_points():
 
 
 def clear_controller_cache() -> None:
-    """Forget the resolved references and the entry points read (after installing a plugin in
-    a running process); registered names stay, imported modules are not reloaded."""
+    """Forgets the resolved references and the entry points read.
+
+    For a plugin installed in a running process; registered names stay, imported modules are
+    not reloaded.
+    """
     global _entry_points
     _entry_points = None
     _resolved.clear()
@@ -295,8 +341,18 @@ def _from_entry_point(point):
 
 
 def resolve_controller(ref: str) -> ControllerEntry:
-    """The entry of ``ref``: a shipped or registered name, an entry point's name, or
-    ``package.module:Class``; ValueError (one line, naming ``ref``) if it does not resolve."""
+    """The registry entry of a controller reference.
+
+    Args:
+        ref: a shipped or registered name, an entry point's name, or
+            ``package.module:Class``.
+
+    Returns:
+        Its entry (resolved once, then cached).
+
+    Raises:
+        ValueError: one line naming ``ref`` if it does not resolve.
+    """
     if not isinstance(ref, str):
         raise ValueError(f"controller must be a name or 'package.module:Class', got {ref!r}")
     if ref in _resolved:
@@ -323,8 +379,21 @@ def resolve_controller(ref: str) -> ControllerEntry:
 
 def register_controller(name: str, cls: type[LegController], *, label: str | None = None,
                         color: str | None = None) -> ControllerEntry:
-    """Makes ``cls`` (a ``LegController`` subclass) a controller named ``name`` (snake_case)
-    for this process, as the shipped ones are; ValueError if the name is taken or bad."""
+    """Makes ``cls`` a controller named ``name`` for this process, as the shipped ones are.
+
+    Args:
+        name: snake_case, not taken by a shipped, registered or installed controller.
+        cls: a ``LegController`` subclass implementing ``forces``.
+        label: its name in tables and legends (default: its ``label`` attribute or class
+            name).
+        color: a matplotlib colour (default: its ``color`` attribute or the next of a cycle).
+
+    Returns:
+        The new registry entry.
+
+    Raises:
+        ValueError: the name is taken or bad, or ``cls`` is not a usable controller.
+    """
     _check_name(name, "register_controller:")
     points = _load_entry_points()
     if name in CONTROLLERS or name in _registered or name in points:
@@ -344,25 +413,54 @@ def registered_only(ref: str) -> bool:
 
 
 def controller_names() -> list[str]:
-    """Every controller by name: the shipped ones (the paper's order), the registered ones,
-    then the installed entry points."""
+    """Every controller by name.
+
+    Returns:
+        The shipped ones (the paper's order), the registered ones, then the installed entry
+        points.
+    """
     return [*CONTROLLERS, *_registered, *_load_entry_points()]
 
 
 def controller_entry(name: str) -> ControllerEntry:
-    """``resolve_controller`` (the older name)."""
+    """``resolve_controller`` (the older name).
+
+    Args:
+        name: a controller reference.
+
+    Returns:
+        Its registry entry.
+    """
     return resolve_controller(name)
 
 
 def check_controller(ref: str, parameters: dict) -> None:
-    """Refuses (ValueError naming the controller and the parameter) a reference that does not
-    resolve or ``parameters`` it does not take, without building a LeafSystem."""
+    """Checks a reference and its parameters without building a LeafSystem.
+
+    Args:
+        ref: a controller reference.
+        parameters: parameter name -> value.
+
+    Raises:
+        ValueError: naming the controller and the parameter, if ``ref`` does not resolve or
+            does not take ``parameters``.
+    """
     resolve_controller(ref).parameters(**parameters)
 
 
-def make_controller(ref: str, **parameters) -> LegController:
-    """The controller ``ref`` (see ``resolve_controller``) with its defaults, or the given
-    ``parameters``."""
+def make_controller(ref: str, **parameters: typing.Any) -> LegController:
+    """A new controller by reference.
+
+    Args:
+        ref: a controller reference (see ``resolve_controller``).
+        **parameters: values over its defaults.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ValueError: ``ref`` does not resolve, or a parameter is unknown or invalid.
+    """
     return resolve_controller(ref).make(**parameters)
 
 

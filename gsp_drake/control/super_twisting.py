@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 from numba import njit
+from pydrake.systems.framework import Context
 
 from gsp_drake.control.base import (
     ControllerParameters,
@@ -41,6 +42,12 @@ class SuperTwistingParameters(ControllerParameters):
 
     ``c`` (1/s): on the surface e1 decays as exp(-c t); c = 100 is 10× below the sampling rate
     and ~16× above the trajectory's highest frequency (1 Hz = 6.3 rad/s).
+
+    Attributes:
+        c: surface slope (1/s): s = e2 + c e1.
+        L: the perturbation's rate bound (m/s³).
+        k1_factor: k1 = k1_factor √L (Levant's 1.5).
+        k2_factor: k2 = k2_factor L (Levant's 1.1), > 1.
     """
 
     c: float = 100.0
@@ -48,7 +55,7 @@ class SuperTwistingParameters(ControllerParameters):
     k1_factor: float = 1.5
     k2_factor: float = 1.1
 
-    def validate(self):
+    def validate(self) -> None:
         check_positive(c=self.c, L=self.L, k1_factor=self.k1_factor, k2_factor=self.k2_factor)
         if self.k2_factor <= 1.0:
             raise ValueError(f"k2_factor must be > 1 (k2 = k2_factor L must exceed the "
@@ -57,17 +64,23 @@ class SuperTwistingParameters(ControllerParameters):
 
     @property
     def k1(self) -> float:
+        """k1 = ``k1_factor`` √L (m^½/s)."""
         return self.k1_factor * math.sqrt(self.L)
 
     @property
     def k2(self) -> float:
+        """k2 = ``k2_factor`` L (m/s³)."""
         return self.k2_factor * self.L
 
     def lyapunov_certified(self) -> bool:
         """Whether Moreno and Osorio's quadratic Lyapunov function certifies these gains for a
         perturbation rate |ρ̇| ≤ L (their condition with no state-dependent term,
         k2 > 3L + 2L²/k1², i.e. k2_factor > 3 + 2 / k1_factor²). Levant's 1.5, 1.1 are not
-        certified by it; they are by Seeber and Horn (2017)."""
+        certified by it; they are by Seeber and Horn (2017).
+
+        Returns:
+            True if k2_factor > 3 + 2 / k1_factor².
+        """
         return self.k2_factor > 3.0 + 2.0 / self.k1_factor ** 2
 
 
@@ -113,6 +126,10 @@ class SuperTwistingController(PeriodicLegController):
     is Drake discrete state: zero at initialization (every run starts from it), updated every
     ``period`` s by forward Euler; ``period=None`` takes the closed loop's time step.
 
+    Args:
+        parameters: the gains; default ``SuperTwistingParameters()``.
+        period: the update period of w (s); None: the closed loop's time step.
+
     .. pydrake_system::
 
         name: SuperTwistingController
@@ -137,14 +154,21 @@ class SuperTwistingController(PeriodicLegController):
         self._index = type(self.parameters).slot_index(*LAW_PARAMETERS)
         self._declare_periodic_state(np.zeros(6), period)
 
-    def integral(self, context) -> np.ndarray:
-        """The integral term w (m/s², six) held in the controller's ``context``."""
+    def integral(self, context: Context) -> np.ndarray:
+        """The integral term w held in the controller's ``context``.
+
+        Args:
+            context: the controller's own Context.
+
+        Returns:
+            w (m/s², six).
+        """
         return context.get_discrete_state(self._state).get_value()
 
     def _initialize(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._state).SetFromVector(np.zeros(6))
 
-    def forces(self, context, e1, e2):
+    def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
         model = self.dynamics(context)
         return super_twisting_forces(e1, e2, model.A, model.B_rdot + model.C,
                                      self.desired_leg_accelerations_input.Eval(context),

@@ -133,7 +133,7 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
     lcm = DrakeLcm(scenario.lcm_url)
     hardware = build_hardware_station(scenario, lcm=lcm, realtime=True)
     run = StationRun(hardware, count_bus=Bus(scenario.lcm_url))
-    _watch(run)
+    on_step = _watch(run)
     _say(f"station: {scenario.name} on {scenario.lcm_url}: publishing status 0, waiting up to "
          f"{wait:g} s for a controller (gsp-drake control --scenario ... on the same bus)")
     interrupted = None
@@ -145,7 +145,7 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
         _say(f"station: running {scenario.duration:g} s at real time "
              f"(settings {json.dumps(applied)})")
         try:
-            run.run_realtime(scenario.duration, busy_wait=settings.busy_wait)
+            run.run_realtime(scenario.duration, busy_wait=settings.busy_wait, on_step=on_step)
         except KeyboardInterrupt as stop:
             interrupted = stop
     result, timing = run.finish()
@@ -160,34 +160,32 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
 
 
 def _watch(run: StationRun):
-    """Says when the station starts and stops holding (a Simulator monitor, one Eval a step),
-    and ends the run on a ``stop`` command."""
-    from pydrake.systems.framework import EventStatus
-
+    """An ``on_step`` that says when the station starts and stops holding, and ends the run
+    on a ``stop`` command (one cached Eval a step)."""
     gate = run.hardware.gate
     gate_context = gate.GetMyContextFromRoot(run.context)
     columns = {name: k for k, name in enumerate(LINK_STATUS)}
     announced = {"hold": False}
     no_command = lcmt_gsp_status.FAULT_NO_COMMAND
 
-    def monitor(root_context):
+    def on_step(run):
         link = gate.link_status_output.Eval(gate_context)
         if link[columns["stop"]]:
-            return EventStatus.ReachedTermination(gate, "stop commanded")
+            run.stop_reason = "a stop command"
+            return False
         holding = bool(link[columns["holding"]])
         bits = int(link[columns["fault_bits"]])
         if holding and not announced["hold"] and not bits & no_command:
             announced["hold"] = True
             why = "no fresh command (older than command_expire)" if bits & \
                 lcmt_gsp_status.FAULT_COMMAND_EXPIRED else "a hold command"
-            _say(f"station: t = {root_context.get_time():.3f} s: {why}: the drives hold the "
-                 "platform")
+            _say(f"station: t = {run.time:.3f} s: {why}: the drives hold the platform")
         elif not holding and announced["hold"]:
             announced["hold"] = False
-            _say(f"station: t = {root_context.get_time():.3f} s: fresh commands again: running")
-        return EventStatus.DidNothing()
+            _say(f"station: t = {run.time:.3f} s: fresh commands again: running")
+        return True
 
-    run.simulator.set_monitor(monitor)
+    return on_step
 
 
 def write_station_outputs(result, timing: Timing, out: Path, stem: str) -> dict:

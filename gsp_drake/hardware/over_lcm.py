@@ -31,10 +31,14 @@ class OverLcmRun:
 
 def simulate_over_lcm(scenario: ScenarioConfig, controller: LegController, *,
                       controller_name: str = "",
-                      between_steps: Callable[[int, DrakeLcm], None] | None = None
+                      before_answer: Callable[[int, DrakeLcm], bool | None] | None = None,
+                      after_answer: Callable[[int, DrakeLcm], None] | None = None
                       ) -> OverLcmRun:
-    """Runs ``scenario`` with ``controller`` over an in-process LCM bus. ``between_steps(k,
-    lcm)`` is called before the station's step to k (a test publishes its own messages)."""
+    """Runs ``scenario`` with ``controller`` over an in-process LCM bus. ``before_answer(k,
+    lcm)`` is called after the station has published status k and before the controller
+    answers it (False: the controller does not answer, it is gone); ``after_answer(k, lcm)``
+    after the answer. A test publishes its own messages there: the station's next step
+    receives them in that order, and keeps the newest."""
     lcm = DrakeLcm("memq://")
     station = StationRun(build_hardware_station(scenario, lcm=lcm))
     station.watch_for_stop()
@@ -49,11 +53,12 @@ def simulate_over_lcm(scenario: ScenarioConfig, controller: LegController, *,
         raise RuntimeError("the in-process controller did not answer the station's status 0")
     h = scenario.time_step
     for k in range(1, run_steps(scenario) + 1):
-        if between_steps is not None:
-            between_steps(k, lcm)
         if not station.advance_to(k * h):
             break
-        node.poll(0)
+        if before_answer is None or before_answer(k, lcm) is not False:
+            node.poll(0)
+        if after_answer is not None:
+            after_answer(k, lcm)
     run, station_timing = station.finish()
     node.poll(0)
     run.loop.controller_name = node.controller_name

@@ -14,6 +14,7 @@ a real bus. End: at the duration or on a ``stop`` command; the last status has
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.lcm import DrakeLcm
@@ -55,9 +56,10 @@ from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.simulation.station import LOOP_GAP_LIMIT_M, Station, add_station
 
 HANDSHAKE_PERIOD_S = 0.02
-# A station this many cycles behind the wall clock lets its time slip instead of catching up:
-# a burst of steps faster than real time would outrun its controller (commands expire).
-REBASE_CYCLES = 2
+# The least time (in periods) a station leaves its controller between publishing a status and
+# its next step, which reads the answer: after a late step its time slips (a missed cycle)
+# instead of running the next step at once, before the controller could answer.
+ANSWER_WINDOW = 0.6
 
 
 @dataclasses.dataclass
@@ -110,7 +112,7 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
     link = scenario.hardware
     gate = builder.AddNamedSystem("command_gate", CommandGate(
         period=h, command_expire=link.command_expire, hold_stiffness=link.hold_stiffness,
-        hold_damping=link.hold_damping))
+        hold_damping=link.hold_damping, hold_integral=link.hold_integral))
     builder.Connect(subscriber.get_output_port(), gate.command_message_input)
     builder.Connect(station.port("leg_lengths"), gate.leg_lengths_input)
     builder.Connect(station.port("leg_velocities"), gate.leg_velocities_input)
@@ -217,26 +219,44 @@ class StationRun:
             return False
         return True
 
-    def run_realtime(self, duration: float, *, busy_wait: bool = False):
-        """Runs to ``duration`` paced at real time, one control period per step (the step to
-        t_(k+1) starts at wall time t_k), ending early on a stop command or a divergence.
-        ``busy_wait``: spin through the wait to each step instead of sleeping (a CPU of its
-        own: waking from sleep costs ~200 us here; see scripts/realtime_benchmark.py)."""
+    def run_realtime(self, duration: float, *, busy_wait: bool = False,
+                     on_step: Callable[["StationRun"], bool] | None = None):
+        """Runs to ``duration`` paced at real time, ending early on a stop command or a
+        divergence. Each cycle starts at wall time t_k and advances from t_k - h/2 to
+        t_k + h/2: first the bus is read (the answers to status k-1 reach the subscriber),
+        then status k is published, then the step at t_k applies the newest answer. So the
+        controller has the whole period to answer, and a slow step delays the next status, not
+        the answer's read. A cycle starts at least ``ANSWER_WINDOW`` periods after the status
+        before it (after a late cycle the station's time slips, a missed cycle, rather than
+        run the next one before its controller could answer). ``busy_wait``: spin through
+        the wait instead of sleeping (a CPU of its own: waking from sleep costs ~200 us here;
+        see scripts/realtime_benchmark.py). ``on_step(run)`` after each cycle (outside
+        Drake's per-step events, which the station's message steps multiply): False ends the
+        run."""
         h = self.hardware.scenario.time_step
         clock = self.hardware.clock or RealtimeClock()
         clock.start()
         sleep, now = time.sleep, time.perf_counter
-        for k in range(1, int(round(duration / h)) + 1):
-            deadline = clock.wall_of(k - 1, h)
+        steps = int(round(duration / h))
+        if not self.advance_to(0.5 * h):  # the step at t_0 (status 0 is out already)
+            return
+        published = now()
+        for k in range(1, steps + 1):
+            deadline = clock.wall_of(k, h)
+            earliest = published + ANSWER_WINDOW * h
+            if deadline < earliest:  # a late cycle (the OS, a slow step): the station's time
+                clock.slip(earliest - deadline)  # slips rather than outrun its controller
+                deadline = earliest
             left = deadline - now()
-            if left < -REBASE_CYCLES * h:  # stalled (the OS, a slow step): time slips, no
-                clock.slip(-left)          # burst of steps to catch up
             while left > 0:
                 if not busy_wait:
                     sleep(left)
                 left = deadline - now()
             self._count()
-            if not self.advance_to(k * h):
+            published = now()
+            if not self.advance_to((k + 0.5) * h if k < steps else k * h):
+                break
+            if on_step is not None and not on_step(self):
                 break
 
     def watch_for_stop(self):

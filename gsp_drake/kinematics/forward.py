@@ -6,20 +6,29 @@ Poses and dual quaternions as in ``gsp_drake.kinematics.poses``.
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 
+from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics import lm_kernels
 from gsp_drake.kinematics.initializers import Initializer, load_or_train
 from gsp_drake.kinematics.rotations import left_matrix, right_matrix
+from gsp_drake.kinematics.workspace import Workspace
 
 
-def fk_quadratic_forms(geometry):
-    """Q (8, 8, 8) with the FK equations F_k(rho) = 1/2 rho' Q_k rho - c_k, k = 0..7.
+def fk_quadratic_forms(geometry: GspGeometry) -> np.ndarray:
+    """The quadratic forms of the eight FK equations F_k(rho) = 1/2 rho' Q_k rho - c_k.
 
     Rows 0..5 are the legs (Q_i = 2 M_i, c_i = r_i^2, paper Sec. 3.1.2), row 6 is
     |zeta|^2 - 1 (Q_6 = M_7, c_6 = 1) and row 7 is zeta . eta (Q_7 = M_8, c_7 = 0). The
     Jacobian row of F_k is (Q_k rho)'.
+
+    Args:
+        geometry: the platform.
+
+    Returns:
+        Q (8, 8, 8), k = 0..7.
     """
     a_hat = np.concatenate([np.zeros((6, 1)), geometry.base_points], axis=1)
     b_hat = np.concatenate([np.zeros((6, 1)), geometry.platform_points], axis=1)
@@ -40,9 +49,22 @@ def fk_quadratic_forms(geometry):
     return Q
 
 
-def validate_leg_lengths(geometry, leg_lengths, offsets=None):
-    """r as a float array of shape (6,) or (N, 6); ValueError for anything else. With
-    ``offsets`` (leg reading offsets, (6,)) r are readings, and r + offsets must be positive."""
+def validate_leg_lengths(geometry: GspGeometry, leg_lengths: np.ndarray,
+                         offsets: np.ndarray | None = None) -> np.ndarray:
+    """Leg lengths checked for a solve.
+
+    Args:
+        geometry: the platform (kept for the callers' symmetry; the check is of the values).
+        leg_lengths: r, (6,) or (N, 6) (m).
+        offsets: leg reading offsets (6,): r are then readings, and r + offsets must be
+            positive.
+
+    Returns:
+        r as a float array of shape (6,) or (N, 6).
+
+    Raises:
+        ValueError: another shape, NaN or inf, or a non-positive length.
+    """
     r = np.asarray(leg_lengths, dtype=float)
     if r.ndim not in (1, 2) or r.shape[-1] != 6:
         raise ValueError(f"leg lengths must have shape (6,) or (N, 6), got {r.shape}")
@@ -75,6 +97,19 @@ class FkResult:
     a singularity (condition number above the solver's ``condition_limit``): leg-length errors
     move such a pose by much more than themselves, and a nearby assembly mode may be the one
     found.
+
+    Attributes:
+        position: (3,) or (N, 3), p_BoPo_B (m); NaN where not converged.
+        quaternion: (4,) or (N, 4), (w, x, y, z) with w >= 0; NaN where not converged.
+        converged: whether the leg-length residual is within the solver's tolerance.
+        iterations: the LM steps taken.
+        residual: max_i |r_i(pose) - r_i| at the final iterate (m).
+        initial_guess: the dual quaternion(s) the solve started from.
+        dual_quaternion: the solution's unit dual quaternion (a warm start); NaN where not
+            converged.
+        condition_number: the leg Jacobian's (Frobenius) condition number at the pose.
+        pose_error_bound: the first-order bound on the pose's error (m, rad).
+        ill_conditioned: a converged solve above the solver's ``condition_limit``.
     """
 
     position: np.ndarray
@@ -99,9 +134,19 @@ class LevenbergMarquardt:
     Both solves take the legs' readings: the geometry's ``leg_reading_offsets`` are added here,
     the one place every FK solve (``ForwardKinematics``, the loop's estimator) passes through,
     so r_i above is the true length, reading_i + offset_i.
+
+    Args:
+        geometry: the platform (its joints and ``leg_reading_offsets``).
+        max_iterations: the most LM steps per solve, >= 1.
+        tolerance: the leg-length residual (m) a converged solve reaches, > 0.
+        initial_damping: Marquardt's damping at the first step.
+
+    Raises:
+        ValueError: ``max_iterations`` below 1 or a non-positive ``tolerance``.
     """
 
-    def __init__(self, geometry, *, max_iterations=50, tolerance=1e-10, initial_damping=1e-8):
+    def __init__(self, geometry: GspGeometry, *, max_iterations: int = 50,
+                 tolerance: float = 1e-10, initial_damping: float = 1e-8):
         if int(max_iterations) < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
         if not tolerance > 0:
@@ -117,20 +162,47 @@ class LevenbergMarquardt:
         offsets = np.array(geometry.leg_reading_offsets, dtype=float)
         self.offsets = offsets if np.any(offsets != 0.0) else None  # None: readings are true
 
-    def true_lengths(self, r):
-        """The true leg lengths of readings r (6,) or (N, 6): r + the leg reading offsets."""
+    def true_lengths(self, r: np.ndarray) -> np.ndarray:
+        """The true leg lengths of readings.
+
+        Args:
+            r: readings (6,) or (N, 6) (m).
+
+        Returns:
+            r + the leg reading offsets (r itself when they are zero).
+        """
         return r if self.offsets is None else r + self.offsets
 
-    def solve_into(self, r, rho0, pose_out, status_out, rho_out):
-        """One solve written into the caller's arrays (``lm_kernels.solve_into``): the
-        allocation-free path of a control loop. Returns whether it converged."""
+    def solve_into(self, r: np.ndarray, rho0: np.ndarray, pose_out: np.ndarray,
+                   status_out: np.ndarray, rho_out: np.ndarray) -> bool:
+        """One solve written into the caller's arrays: the allocation-free path of a loop.
+
+        Args:
+            r: the six readings (m).
+            rho0: the initial dual quaternion (8,).
+            pose_out: (7,) receives (p, quaternion).
+            status_out: receives the solve's status (``lm_kernels.solve_into``).
+            rho_out: (8,) receives the solution's dual quaternion.
+
+        Returns:
+            Whether it converged.
+        """
         return lm_kernels.solve_into(self.Q, self.true_lengths(r), rho0, self.f_tolerance,
                                      self.max_iterations, self.initial_damping, self.tolerance,
                                      pose_out, status_out, rho_out)
 
-    def solve(self, r, rho0):
-        """r (6,) or (N, 6), guesses rho0 of the same batch shape -> (rho, pose, residual,
-        iterations)."""
+    def solve(self, r: np.ndarray, rho0: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """LM from the given guesses.
+
+        Args:
+            r: readings (6,) or (N, 6) (m).
+            rho0: initial dual quaternions of the same batch shape, (8,) or (N, 8).
+
+        Returns:
+            (rho, pose, residual, iterations): the unit dual quaternions, the poses
+            (p, quaternion), the leg-length residuals (m) and the steps taken.
+        """
         kernel = lm_kernels.solve_one if r.ndim == 1 else lm_kernels.solve_many
         return kernel(self.Q, np.ascontiguousarray(self.true_lengths(r)),
                       np.ascontiguousarray(rho0), self.f_tolerance, self.max_iterations,
@@ -147,10 +219,26 @@ class ForwardKinematics:
     or trained on first use (see ``initializers.load_or_train``). ``tolerance`` is the largest
     leg-length residual (m) a pose may have to count as converged; ``condition_limit`` the
     leg Jacobian condition number above which a converged solve is flagged ill-conditioned.
+
+    Args:
+        geometry: the platform.
+        initializer: "svr", "mlp", "home" or an ``Initializer`` for this geometry.
+        tolerance: the largest leg-length residual (m) of a converged solve.
+        max_iterations: the most LM steps per solve.
+        workspace: the workspace a learned initializer is trained on (default
+            ``Workspace()``).
+        log: where training reports its progress (default: nowhere).
+        condition_limit: the condition number above which a solve is ill-conditioned, >= 1.
+
+    Raises:
+        ValueError: an unknown initializer, one trained for another geometry, or a
+            ``condition_limit`` below 1.
     """
 
-    def __init__(self, geometry, initializer="svr", *, tolerance=1e-10, max_iterations=50,
-                 workspace=None, log=None, condition_limit=1e4):
+    def __init__(self, geometry: GspGeometry, initializer: str | Initializer = "svr", *,
+                 tolerance: float = 1e-10, max_iterations: int = 50,
+                 workspace: Workspace | None = None,
+                 log: Callable[[str], None] | None = None, condition_limit: float = 1e4):
         if not condition_limit >= 1:
             raise ValueError(f"condition_limit must be >= 1, got {condition_limit}")
         self.condition_limit = float(condition_limit)
@@ -169,18 +257,48 @@ class ForwardKinematics:
                                      tolerance=tolerance)
         self.tolerance = float(tolerance)
 
-    def condition_of(self, pose):
-        """The leg Jacobian's (Frobenius) condition number at pose (7,) = (p, quaternion)."""
+    def condition_of(self, pose: np.ndarray) -> float:
+        """The leg Jacobian's (Frobenius) condition number at a pose.
+
+        Args:
+            pose: (7,) = (p, quaternion w-x-y-z).
+
+        Returns:
+            The condition number.
+        """
         return lm_kernels.leg_jacobian_condition(pose, self._base, self._platform)[0]
 
-    def initial_guess(self, leg_lengths):
+    def initial_guess(self, leg_lengths: np.ndarray) -> np.ndarray:
+        """The initializer's guess for leg readings (what ``solve`` starts from).
+
+        Args:
+            leg_lengths: readings (6,) or (N, 6) (m).
+
+        Returns:
+            Dual quaternions (8,) or (N, 8).
+
+        Raises:
+            ValueError: bad leg lengths (see ``validate_leg_lengths``).
+        """
         r = validate_leg_lengths(self.geometry, leg_lengths, self.lm.offsets)
         return self.initializer.guess(self.lm.true_lengths(r))
 
-    def solve(self, leg_lengths, initial_guess=None):
-        """Solves for r (6,) or (N, 6). ``initial_guess`` (dual quaternion(s), e.g. the previous
-        solution's ``dual_quaternion(position, quaternion)``) replaces the initializer: the warm
-        start of a control loop."""
+    def solve(self, leg_lengths: np.ndarray, initial_guess: np.ndarray | None = None
+              ) -> FkResult:
+        """The platform pose(s) of leg readings.
+
+        Args:
+            leg_lengths: readings r (6,) or (N, 6) (m).
+            initial_guess: dual quaternion(s) (8,) or (N, 8) that replace the initializer's
+                guess, e.g. the previous solution's ``dual_quaternion``: the warm start of a
+                control loop.
+
+        Returns:
+            The solution(s); position and quaternion are NaN where it did not converge.
+
+        Raises:
+            ValueError: bad leg lengths or a guess of the wrong shape or not finite.
+        """
         r = validate_leg_lengths(self.geometry, leg_lengths, self.lm.offsets)
         single = r.ndim == 1
         if initial_guess is None:

@@ -8,6 +8,7 @@ quaternion and eta = 1/2 (0, p) ⊗ zeta (paper Sec. 3.1).
 
 import numpy as np
 
+from gsp_drake.geometry import GspGeometry
 from gsp_drake.jacobian import leg_jacobians
 from gsp_drake.kinematics.rotations import (
     quaternion_conjugate,
@@ -47,26 +48,70 @@ def _arms(geometry, position, quaternion):
                                geometry.platform_points)
 
 
-def leg_vectors(geometry, position, quaternion):
-    """l_i = p_BoPo_B + R_BP p_PoBi_P - p_BoAi_B, shape (..., 6, 3)."""
+def leg_vectors(geometry: GspGeometry, position: np.ndarray, quaternion: np.ndarray
+                ) -> np.ndarray:
+    """The leg vectors l_i = p_BoPo_B + R_BP p_PoBi_P - p_BoAi_B of pose(s).
+
+    Args:
+        geometry: the platform.
+        position: p_BoPo_B (..., 3) (m).
+        quaternion: R_BP as unit quaternions (..., 4), w-x-y-z.
+
+    Returns:
+        l (..., 6, 3) (m), in the base frame.
+
+    Raises:
+        ValueError: wrong shapes, NaN or inf, or a quaternion that is not unit.
+    """
     position, p_PoBi_B = _arms(geometry, position, quaternion)
     return position[..., None, :] + p_PoBi_B - geometry.base_points
 
 
-def inverse_kinematics(geometry, position, quaternion):
-    """Leg lengths r (..., 6) of the pose(s) (position (..., 3), quaternion (..., 4))."""
+def inverse_kinematics(geometry: GspGeometry, position: np.ndarray, quaternion: np.ndarray
+                       ) -> np.ndarray:
+    """The leg lengths of pose(s).
+
+    Args:
+        geometry: the platform.
+        position: p_BoPo_B (..., 3) (m).
+        quaternion: R_BP as unit quaternions (..., 4), w-x-y-z.
+
+    Returns:
+        r (..., 6) (m).
+
+    Raises:
+        ValueError: wrong shapes, NaN or inf, or a quaternion that is not unit.
+    """
     return np.linalg.norm(leg_vectors(geometry, position, quaternion), axis=-1)
 
 
-def dual_quaternion(position, quaternion):
-    """rho = [zeta; eta] (..., 8) of a pose."""
+def dual_quaternion(position: np.ndarray, quaternion: np.ndarray) -> np.ndarray:
+    """The dual quaternion rho = [zeta; eta] of pose(s), eta = 1/2 (0, p) ⊗ zeta.
+
+    Args:
+        position: p (..., 3) (m).
+        quaternion: zeta (..., 4), unit, w-x-y-z.
+
+    Returns:
+        rho (..., 8).
+
+    Raises:
+        ValueError: wrong shapes, NaN or inf, or a quaternion that is not unit.
+    """
     position, quaternion = _as_pose_arrays(position, quaternion)
     p_hat = np.concatenate([np.zeros(position.shape[:-1] + (1,)), position], axis=-1)
     return np.concatenate([quaternion, 0.5 * quaternion_multiply(p_hat, quaternion)], axis=-1)
 
 
-def pose_from_dual_quaternion(rho):
-    """(position, unit quaternion with w >= 0) from rho (..., 8); zeta is normalised first."""
+def pose_from_dual_quaternion(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pose(s) of dual quaternion(s); zeta is normalised first.
+
+    Args:
+        rho: (..., 8).
+
+    Returns:
+        (position (..., 3), unit quaternion (..., 4) with w >= 0).
+    """
     rho = np.asarray(rho, dtype=float)
     norm = np.linalg.norm(rho[..., :4], axis=-1, keepdims=True)
     zeta = rho[..., :4] / norm
@@ -76,8 +121,18 @@ def pose_from_dual_quaternion(rho):
     return position, zeta * sign
 
 
-def rpy_quaternion(roll, pitch, yaw):
-    """Quaternion of Rz(yaw) Ry(pitch) Rx(roll), batched."""
+def rpy_quaternion(roll: np.ndarray | float, pitch: np.ndarray | float,
+                   yaw: np.ndarray | float) -> np.ndarray:
+    """The quaternion of Rz(yaw) Ry(pitch) Rx(roll), batched.
+
+    Args:
+        roll: rotation about x (rad), any shape broadcast with the others.
+        pitch: rotation about y (rad).
+        yaw: rotation about z (rad).
+
+    Returns:
+        Unit quaternions (..., 4), w-x-y-z.
+    """
     roll, pitch, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in
                                              (roll, pitch, yaw)))
     zeros = np.zeros_like(roll)
@@ -87,7 +142,21 @@ def rpy_quaternion(roll, pitch, yaw):
     return quaternion_multiply(qz, quaternion_multiply(qy, qx))
 
 
-def leg_jacobian(geometry, position, quaternion):
-    """J (..., 6, 6) with r_dot = J [v_BPo_B; w_BP_B] (rows [u_iᵀ, (R_BP b_i × u_i)ᵀ], u_i the
-    unit leg vector; ``gsp_drake.jacobian``)."""
+def leg_jacobian(geometry: GspGeometry, position: np.ndarray, quaternion: np.ndarray
+                 ) -> np.ndarray:
+    """The leg Jacobian J of pose(s): r_dot = J [v_BPo_B; w_BP_B].
+
+    Rows [u_iᵀ, (R_BP b_i × u_i)ᵀ], u_i the unit leg vector (``gsp_drake.jacobian``).
+
+    Args:
+        geometry: the platform.
+        position: p_BoPo_B (..., 3) (m).
+        quaternion: R_BP as unit quaternions (..., 4), w-x-y-z.
+
+    Returns:
+        J (..., 6, 6).
+
+    Raises:
+        ValueError: wrong shapes, NaN or inf, or a quaternion that is not unit.
+    """
     return leg_jacobians(*_arms(geometry, position, quaternion), geometry.base_points)[0]

@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 
+from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import inverse_kinematics, leg_jacobian, rpy_quaternion
 
 
@@ -12,7 +13,18 @@ class Workspace:
     """Poses around the home pose: p = p_home + t with |t_x|, |t_y| <= translation_xy, |t_z| <=
     translation_z, and R = Rz(yaw) Ry(pitch) Rx(roll) with each angle within rotation_deg.
     Poses whose legs come within stroke_margin of a stroke limit, or whose leg Jacobian has a
-    condition number above max_condition (near a singularity), are rejected."""
+    condition number above max_condition (near a singularity), are rejected.
+
+    Attributes:
+        translation_xy: the largest |t_x| and |t_y| (m).
+        translation_z: the largest |t_z| (m).
+        rotation_deg: the largest roll, pitch and yaw (°).
+        stroke_margin: how far inside the stroke every leg stays (m).
+        max_condition: the largest leg Jacobian condition number, >= 1.
+
+    Raises:
+        ValueError: a negative or non-finite field, or ``max_condition`` below 1.
+    """
 
     translation_xy: float = 0.08
     translation_z: float = 0.06
@@ -28,11 +40,24 @@ class Workspace:
         if self.max_condition < 1:
             raise ValueError(f"Workspace.max_condition must be >= 1, got {self.max_condition}")
 
-    def arrays(self):
+    def arrays(self) -> np.ndarray:
+        """The fields as a float array, in field order (stored with a trained model).
+
+        Returns:
+            (5,) the field values.
+        """
         return np.array([getattr(self, f.name) for f in dataclasses.fields(self)], dtype=float)
 
     @classmethod
-    def from_arrays(cls, values):
+    def from_arrays(cls, values: np.ndarray) -> "Workspace":
+        """The workspace ``arrays`` stored.
+
+        Args:
+            values: what ``arrays`` returned.
+
+        Returns:
+            The workspace.
+        """
         return cls(*[float(v) for v in values])
 
 
@@ -46,10 +71,22 @@ def is_admissible(geometry, workspace, position, quaternion):
     return inside & (condition <= workspace.max_condition)
 
 
-def sample_poses(geometry, workspace, count, rng):
+def sample_poses(geometry: GspGeometry, workspace: Workspace, count: int,
+                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """``count`` admissible poses drawn uniformly from the workspace box (rejection sampling).
 
-    Returns (position (count, 3), quaternion (count, 4))."""
+    Args:
+        geometry: the platform.
+        workspace: the box and its limits.
+        count: how many poses, >= 1.
+        rng: the random generator drawn from.
+
+    Returns:
+        (position (count, 3), quaternion (count, 4)).
+
+    Raises:
+        ValueError: ``count`` below 1, or (almost) no admissible pose in the workspace.
+    """
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
     positions, quaternions, have = [], [], 0

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 from pydrake.systems.framework import DiagramBuilder
 
+from gsp_drake.geometry import GspGeometry
 from gsp_drake.jacobian import leg_jacobian_rows
 from gsp_drake.kinematics.rotations import rotation_matrix_of
 from gsp_drake.model.plant import add_gsp
@@ -95,7 +96,14 @@ def _bias_kernel(v, r_dot, u, r, x_F, y_M, pb, universal_v, omega0):
 
 @dataclasses.dataclass
 class LegSpaceTerms:
-    """The nominal model at one state, as the controllers use it (A0, B0 ṙ, C0)."""
+    """The nominal model at one state, as the controllers use it (A0, B0 ṙ, C0).
+
+    Attributes:
+        A: (6, 6) the leg-space inertia A0 (kg).
+        B_rdot: (6,) the Coriolis/centrifugal term B0(r, ṙ) ṙ (N).
+        C: (6,) the gravity term C0 (N): the static-equilibrium forces.
+        buffer: (8, 6) rows A, B ṙ, C when the three are views of one array, else None.
+    """
 
     A: np.ndarray  # (6, 6) inertia
     B_rdot: np.ndarray  # (6,) Coriolis/centrifugal term B(r, ṙ) ṙ
@@ -118,9 +126,12 @@ class LegSpaceDynamics:
     bias J̇_c v are written out from the leg kinematics (ball point a_i + r_i u_i on the leg,
     p + R b_i on the platform) in compiled kernels instead of a dozen plant queries
     (``GspPlant.constraint_jacobian`` is the plant's own, and a test checks they agree).
+
+    Args:
+        geometry: the platform whose masses and inertias are the model's.
     """
 
-    def __init__(self, geometry):
+    def __init__(self, geometry: GspGeometry):
         self.geometry = geometry
         builder = DiagramBuilder()
         self.gsp = add_gsp(builder, geometry)
@@ -147,8 +158,16 @@ class LegSpaceDynamics:
         self._r_home = gsp.home_leg_lengths
         self._R_BF = np.ascontiguousarray(gsp.R_BL)  # universal frame F = home leg frame
 
-    def constraint_jacobian(self, position, quaternion):
-        """J_c (18, nv) at the pose, written out (see the class docstring)."""
+    def constraint_jacobian(self, position: np.ndarray, quaternion: np.ndarray) -> np.ndarray:
+        """The constraint Jacobian at a pose, written out (see the class docstring).
+
+        Args:
+            position: the platform's position (3,) (m).
+            quaternion: its orientation (4,), unit, w-x-y-z.
+
+        Returns:
+            J_c (18, nv).
+        """
         J = np.zeros((18, self.nv))
         _jacobian_kernel(np.asarray(position, float), np.asarray(quaternion, float),
                          self._R_BF, self.geometry.base_points, self.geometry.platform_points,
@@ -156,7 +175,18 @@ class LegSpaceDynamics:
                          self._vel_v[0], J)
         return J
 
-    def evaluate(self, position, quaternion, r_dot):
+    def evaluate(self, position: np.ndarray, quaternion: np.ndarray, r_dot: np.ndarray
+                 ) -> LegSpaceTerms:
+        """The model's terms at a platform pose and leg velocities.
+
+        Args:
+            position: the platform's position (3,) (m).
+            quaternion: its orientation (4,), unit, w-x-y-z.
+            r_dot: the leg velocities (6,) (m/s).
+
+        Returns:
+            A, B ṙ and C.
+        """
         plant, context = self.gsp.plant, self.context
         r_dot = np.asarray(r_dot, dtype=float)
         position = np.asarray(position, dtype=float)

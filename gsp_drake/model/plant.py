@@ -5,10 +5,12 @@ into a closed state, and what the plant says about its legs.
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 from pydrake.geometry import SceneGraph
+from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import (
@@ -18,7 +20,7 @@ from pydrake.multibody.tree import (
     RigidBody,
     UniversalJoint,
 )
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Context, DiagramBuilder
 
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import leg_vectors
@@ -29,6 +31,7 @@ __all__ = ["TIME_STEP", "GspPlant", "add_gsp", "loop_closure_gaps_from_positions
            "make_plant"]
 
 TIME_STEP = 1e-3
+"""The plant's (and the loop's) default period: 1 ms (s)."""
 
 
 @njit(cache=True)
@@ -60,7 +63,24 @@ def loop_closure_gaps_from_positions(q, R_BL, base_points, platform_points, r_ho
 class GspPlant:
     """Handles into a finalized plant holding one platform model, and the index arrays that
     map the model's coordinates: the platform's 7 positions (quaternion w-x-y-z, then p_WPo),
-    each universal joint's 2 and each prismatic joint's 1."""
+    each universal joint's 2 and each prismatic joint's 1.
+
+    Attributes:
+        geometry: the platform the plant was built from.
+        plant: the finalized discrete MultibodyPlant.
+        scene_graph: its SceneGraph.
+        model_instance: the platform's model instance.
+        platform: the platform body.
+        lower: the six lower leg sections (on the universal joints).
+        upper: the six upper sections (on the prismatic joints; their origins are the ball
+            centres).
+        universal: the six universal joints.
+        prismatic: the six actuated prismatic joints.
+        R_BL: (6, 3, 3) the leg frames' rotations (the universal joints' base frames).
+        universal_position_indices: (6, 2) each universal joint's positions in q.
+        universal_velocity_indices: (6, 2) each universal joint's velocities in v.
+        platform_position_indices: (7,) the platform's quaternion and position in q.
+    """
 
     geometry: GspGeometry
     plant: MultibodyPlant
@@ -86,53 +106,120 @@ class GspPlant:
         self.platform_position_indices = np.arange(start, start + 7)
 
     @property
-    def home_leg_lengths(self):
+    def home_leg_lengths(self) -> np.ndarray:
+        """The six leg lengths at home (m), where every prismatic coordinate is zero."""
         return self.geometry.home_leg_lengths
 
-    def prismatic_position_indices(self):
+    def prismatic_position_indices(self) -> np.ndarray:
+        """The prismatic joints' places in the plant's positions q.
+
+        Returns:
+            Six indices, legs 1..6.
+        """
         return np.array([j.position_start() for j in self.prismatic])
 
-    def prismatic_velocity_indices(self):
+    def prismatic_velocity_indices(self) -> np.ndarray:
+        """The prismatic joints' places in the plant's velocities v.
+
+        Returns:
+            Six indices, legs 1..6.
+        """
         return np.array([j.velocity_start() for j in self.prismatic])
 
-    def leg_lengths(self, context):
-        """r_i = r_home_i + q_prismatic_i, from the plant's state."""
+    def leg_lengths(self, context: Context) -> np.ndarray:
+        """The leg lengths r_i = r_home_i + q_prismatic_i from the plant's state.
+
+        Args:
+            context: the plant's Context.
+
+        Returns:
+            r (6,) (m).
+        """
         q = self.plant.GetPositions(context)
         return self.home_leg_lengths + q[self.prismatic_position_indices()]
 
-    def leg_velocities(self, context):
+    def leg_velocities(self, context: Context) -> np.ndarray:
+        """The leg velocities (the prismatic joints' rates) from the plant's state.
+
+        Args:
+            context: the plant's Context.
+
+        Returns:
+            ṙ (6,) (m/s).
+        """
         return self.plant.GetVelocities(context)[self.prismatic_velocity_indices()]
 
-    def platform_pose(self, context):
-        """(p_WPo_W, quaternion of R_WP) from the plant."""
+    def platform_pose(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """The platform's pose in the world from the plant.
+
+        Args:
+            context: the plant's Context.
+
+        Returns:
+            (p_WPo_W (3,), the quaternion of R_WP (4,) with w >= 0).
+        """
         X_WP = self.plant.EvalBodyPoseInWorld(context, self.platform)
         q = X_WP.rotation().ToQuaternion().wxyz()
         return X_WP.translation().copy(), q * (1.0 if q[0] >= 0 else -1.0)
 
-    def ball_points(self, context):
-        """p_WBi (6, 3) as carried by the legs (upper_i origins) and by the platform."""
+    def ball_points(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """The ball centres as the legs carry them and as the platform does.
+
+        Args:
+            context: the plant's Context.
+
+        Returns:
+            (on the legs: the upper_i origins, on the platform), each p_WBi (6, 3) (m).
+        """
         return self.ball_points_from_poses(
             {int(b.index()): self.plant.EvalBodyPoseInWorld(context, b)
              for b in (self.platform, *self.upper)})
 
-    def ball_points_from_poses(self, X_WB):
-        """``ball_points`` from body poses indexed by body index (e.g. the plant's body-poses
-        output port)."""
+    def ball_points_from_poses(self, X_WB: dict[int, RigidTransform] | list[RigidTransform]
+                               ) -> tuple[np.ndarray, np.ndarray]:
+        """``ball_points`` from body poses.
+
+        Args:
+            X_WB: the bodies' poses indexed by body index (e.g. the plant's body-poses output
+                port's value).
+
+        Returns:
+            (on the legs, on the platform), each (6, 3) (m).
+        """
         X_WP = X_WB[int(self.platform.index())]
         on_legs = np.array([X_WB[int(b.index())].translation() for b in self.upper])
         on_platform = self.geometry.platform_points @ X_WP.rotation().matrix().T + \
             X_WP.translation()
         return on_legs, on_platform
 
-    def loop_closure_gaps(self, context, X_WB=None):
-        """|p_WBi(leg) - p_WBi(platform)| (6,), m; from ``X_WB`` (body poses by index) if given."""
+    def loop_closure_gaps(self, context: Context,
+                          X_WB: dict[int, RigidTransform] | list[RigidTransform] | None = None
+                          ) -> np.ndarray:
+        """The six loop-closure gaps |p_WBi(leg) - p_WBi(platform)|.
+
+        Args:
+            context: the plant's Context.
+            X_WB: body poses by index to use instead of the Context's.
+
+        Returns:
+            The gaps (6,) (m).
+        """
         on_legs, on_platform = (self.ball_points(context) if X_WB is None else
                                 self.ball_points_from_poses(X_WB))
         return np.linalg.norm(on_legs - on_platform, axis=1)
 
-    def assemble(self, context, position, quaternion):
-        """Sets every coordinate so that the chain is exactly closed at the platform pose, at
-        rest. Raises ValueError if a leg would leave its stroke."""
+    def assemble(self, context: Context, position: np.ndarray, quaternion: np.ndarray
+                 ) -> None:
+        """Sets every coordinate so that the chain is exactly closed at the pose, at rest.
+
+        Args:
+            context: the plant's Context.
+            position: the platform's position p_WPo (3,) (m).
+            quaternion: its orientation (4,), unit, w-x-y-z.
+
+        Raises:
+            ValueError: a leg would leave its stroke.
+        """
         r = self.set_pose(context, position, quaternion)
         low, high = self.geometry.stroke_limits
         if np.any(r < low) or np.any(r > high):
@@ -140,9 +227,18 @@ class GspPlant:
                              f"{self.geometry.stroke_limits} m")
         self.plant.SetVelocities(context, np.zeros(self.plant.num_velocities()))
 
-    def set_pose(self, context, position, quaternion):
-        """Sets the joint positions of the closed chain at the platform pose (velocities are
-        left alone); returns the leg lengths."""
+    def set_pose(self, context: Context, position: np.ndarray, quaternion: np.ndarray
+                 ) -> np.ndarray:
+        """Sets the joint positions of the closed chain at the pose (velocities left alone).
+
+        Args:
+            context: the plant's Context.
+            position: the platform's position (3,) (m).
+            quaternion: its orientation (4,), unit, w-x-y-z.
+
+        Returns:
+            The leg lengths at the pose (6,) (m).
+        """
         legs = leg_vectors(self.geometry, position, quaternion)
         r = np.linalg.norm(legs, axis=1)
         u_L = np.einsum("kji,kj->ki", self.R_BL, legs / r[:, None])
@@ -159,26 +255,55 @@ class GspPlant:
         self.plant.SetPositions(context, q)
         return r
 
-    def set_default_pose(self, position, quaternion):
-        """Makes the closed chain at the pose, at rest, the plant's default state, so that every
-        new Context starts assembled. Raises ValueError if a leg would leave its stroke."""
+    def set_default_pose(self, position: np.ndarray, quaternion: np.ndarray) -> None:
+        """Makes the closed chain at the pose, at rest, the plant's default state.
+
+        Every new Context then starts assembled.
+
+        Args:
+            position: the platform's position (3,) (m).
+            quaternion: its orientation (4,), unit, w-x-y-z.
+
+        Raises:
+            ValueError: a leg would leave its stroke.
+        """
         context = self.plant.CreateDefaultContext()
         self.assemble(context, position, quaternion)
         self.plant.SetDefaultPositions(self.plant.GetPositions(context))
 
-    def loop_closure_gaps_from_positions(self, q):
-        """``loop_closure_gaps`` from the plant's positions q alone, compiled (for the loop)."""
+    def loop_closure_gaps_from_positions(self, q: np.ndarray) -> np.ndarray:
+        """``loop_closure_gaps`` from the plant's positions alone, compiled (for the loop).
+
+        Args:
+            q: the plant's positions.
+
+        Returns:
+            The gaps (6,) (m).
+        """
         return loop_closure_gaps_from_positions(q, *self.gap_kernel_arguments())
 
-    def gap_kernel_arguments(self):
-        """The fixed arguments of the compiled loop-gap kernel after q (computed once by a
-        caller in the loop)."""
+    def gap_kernel_arguments(self) -> tuple:
+        """The fixed arguments of the compiled loop-gap kernel after q.
+
+        A caller in the loop computes them once.
+
+        Returns:
+            (R_BL, base points, platform points, home leg lengths, universal, prismatic and
+            platform position indices).
+        """
         return (self.R_BL, self.geometry.base_points, self.geometry.platform_points,
                 self.home_leg_lengths, self.universal_position_indices,
                 self.prismatic_position_indices(), self.platform_position_indices)
 
-    def constraint_jacobian(self, context):
-        """J_c (18, nv): the rate of the six loop-closure gaps p_WBi(leg) - p_WBi(platform)."""
+    def constraint_jacobian(self, context: Context) -> np.ndarray:
+        """The rate of the six loop-closure gaps p_WBi(leg) - p_WBi(platform).
+
+        Args:
+            context: the plant's Context.
+
+        Returns:
+            J_c (18, nv).
+        """
         plant, world = self.plant, self.plant.world_frame()
         rows = []
         for i in range(6):
@@ -191,8 +316,15 @@ class GspPlant:
             rows.append(J_leg - J_plat)
         return np.vstack(rows)
 
-    def leg_velocity_basis(self, context):
-        """S (nv, 6): every closed-chain velocity is v = S r_dot (J_c S = 0, P S = I)."""
+    def leg_velocity_basis(self, context: Context) -> np.ndarray:
+        """The closed chain's velocity basis: every velocity is v = S r_dot.
+
+        Args:
+            context: the plant's Context.
+
+        Returns:
+            S (nv, 6) with J_c S = 0 and P S = I (P picks the prismatic velocities).
+        """
         nv = self.plant.num_velocities()
         P = np.zeros((6, nv))
         P[np.arange(6), self.prismatic_velocity_indices()] = 1.0
@@ -201,20 +333,38 @@ class GspPlant:
         rhs[-6:] = np.eye(6)
         return np.linalg.solve(A, rhs)
 
-    def static_equilibrium_forces(self, context):
-        """Leg forces f (6,) that hold the platform still at the context's pose under gravity:
-        C(r) = -S' tau_g (positive force extends the leg)."""
+    def static_equilibrium_forces(self, context: Context) -> np.ndarray:
+        """The leg forces that hold the platform still at the Context's pose under gravity.
+
+        Args:
+            context: the plant's Context.
+
+        Returns:
+            f = C(r) = -S' tau_g (6,) (N, positive extends the leg).
+        """
         S = self.leg_velocity_basis(context)
         return -S.T @ self.plant.CalcGravityGeneralizedForces(context)
 
 
 def add_gsp(builder: DiagramBuilder, geometry: GspGeometry | None = None, *,
-            time_step: float = TIME_STEP, sdf_path=None) -> GspPlant:
+            time_step: float = TIME_STEP, sdf_path: str | Path | None = None) -> GspPlant:
     """Adds a discrete (SAP) MultibodyPlant + SceneGraph holding the platform to ``builder``.
 
     The default geometry loads the shipped models/gough_stewart.sdf; any other geometry loads
-    the SDF generated from it (``sdf_path`` to load a given file instead). Returns a
-    ``GspPlant``.
+    the SDF generated from it.
+
+    Args:
+        builder: the DiagramBuilder to add to.
+        geometry: the platform (default: Table 1).
+        time_step: the plant's period (s), positive.
+        sdf_path: an SDF file to load instead of the geometry's.
+
+    Returns:
+        Handles to the finalized plant, its bodies and joints.
+
+    Raises:
+        ValueError: a non-positive ``time_step``, or a model without prismatic_1..6
+            actuators and six ball constraints.
     """
     geometry = geometry or GspGeometry.default()
     if not (np.isfinite(time_step) and time_step > 0):
@@ -247,7 +397,16 @@ def add_gsp(builder: DiagramBuilder, geometry: GspGeometry | None = None, *,
     return handle
 
 
-def make_plant(geometry: GspGeometry | None = None, *, time_step: float = TIME_STEP):
-    """A stand-alone (builder, GspPlant) pair, for analysis and tests."""
+def make_plant(geometry: GspGeometry | None = None, *, time_step: float = TIME_STEP
+               ) -> tuple[DiagramBuilder, GspPlant]:
+    """A stand-alone plant, for analysis and tests.
+
+    Args:
+        geometry: the platform (default: Table 1).
+        time_step: the plant's period (s).
+
+    Returns:
+        (the builder holding it, its ``GspPlant``).
+    """
     builder = DiagramBuilder()
     return builder, add_gsp(builder, geometry, time_step=time_step)

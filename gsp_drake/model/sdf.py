@@ -15,14 +15,19 @@ import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from gsp_drake import files
+from gsp_drake.geometry import GspGeometry
 from gsp_drake.resources import model_file
 
 MODEL_NAME = "gough_stewart"
 DEFAULT_SDF = "gough_stewart.sdf"
 
 
-def default_sdf_path():
-    """The shipped SDF of the Table 1 platform (models/gough_stewart.sdf)."""
+def default_sdf_path() -> Path:
+    """The shipped SDF of the Table 1 platform.
+
+    Returns:
+        The installed models/gough_stewart.sdf.
+    """
     return model_file(DEFAULT_SDF)
 
 
@@ -65,8 +70,15 @@ def _cylinder(name, radius, length, z_centre, rgba):
             f"<material><diffuse>{rgba}</diffuse></material></visual>")
 
 
-def make_sdf(geometry):
-    """The SDFormat text of ``geometry``'s closed-chain model (deterministic)."""
+def make_sdf(geometry: GspGeometry) -> str:
+    """The SDFormat text of ``geometry``'s closed-chain model (deterministic).
+
+    Args:
+        geometry: the platform.
+
+    Returns:
+        The SDF text.
+    """
     g = geometry
     R_BL = leg_frame_rotations(g)
     r_home = g.home_leg_lengths
@@ -130,6 +142,15 @@ def make_sdf(geometry):
     return "\n".join(lines)
 
 
-def write_sdf(geometry, path):
+def write_sdf(geometry: GspGeometry, path: str | Path) -> Path:
+    """Writes ``make_sdf``'s text to ``path`` (atomically).
+
+    Args:
+        geometry: the platform.
+        path: the SDF file to write.
+
+    Returns:
+        The path written.
+    """
     files.write_text(path, make_sdf(geometry))
     return Path(path)

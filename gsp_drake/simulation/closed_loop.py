@@ -70,7 +70,18 @@ class ClosedLoop:
     """A built closed loop: the Diagram, its station and controller stack, handles to their
     systems, its loggers (by signal name) and the scenario it was built for. ``gsp`` is the
     simulated plant (the true platform ``station.geometry``); ``geometry`` is the platform the
-    controllers' model and the FK estimator assume."""
+    controllers' model and the FK estimator assume.
+
+    Attributes:
+        diagram: the closed loop's Diagram.
+        station: the station's handles (the platform behind its ports).
+        stack: the controller stack's handles.
+        geometry: the platform the model and the FK estimator assume.
+        controller_name: the controller's reference (or its class name).
+        desired: the desired samples the run tracks.
+        loggers: the loggers by signal name.
+        scenario: the scenario it was built for.
+    """
 
     diagram: Diagram
     station: Station
@@ -83,44 +94,68 @@ class ClosedLoop:
 
     @property
     def gsp(self) -> GspPlant:
+        """The simulated plant's handles (the true platform)."""
         return self.station.gsp
 
     @property
     def controller(self) -> LegController:
+        """The controller in the loop."""
         return self.stack.controller
 
     @property
     def estimator(self) -> FkEstimator | None:
+        """The FK estimator (None when the controller runs without the model)."""
         return self.stack.estimator
 
     @property
     def dynamics_model(self) -> LegSpaceDynamicsSystem | None:
+        """The leg-space model system (None when the controller runs without it)."""
         return self.stack.dynamics_model
 
     @property
     def trajectory(self) -> Diagram:
+        """The desired trajectory's Diagram (its samples as Drake trajectory sources)."""
         return self.stack.trajectory
 
     @property
     def disturbance(self) -> PlatformDisturbance:
+        """The platform disturbance (its wrench is a Context parameter)."""
         return self.station.disturbance
 
     @property
     def watchdog(self) -> LoopClosureWatchdog:
+        """The loop-closure watchdog (stops a run whose gap exceeds the limit)."""
         return self.station.watchdog
 
     def default_context(self) -> Context:
-        """A new Context of the scenario's run: the Diagram's default Context with its random
-        generator seeded by the scenario's ``random_seed`` and the scenario's values applied
-        (the mass mismatch, the drives' reflected inertia and viscous friction). A raw
-        ``diagram.CreateDefaultContext()`` has the nominal plant and ideal legs."""
+        """A new Context of the scenario's run.
+
+        The Diagram's default Context with its random generator seeded by the scenario's
+        ``random_seed`` and the scenario's values applied (the mass mismatch, the drives'
+        reflected inertia and viscous friction). A raw ``diagram.CreateDefaultContext()`` has
+        the nominal plant and ideal legs.
+
+        Returns:
+            The root Context; ``Simulator(loop.diagram, context)`` gives ``simulate``'s run.
+        """
         return station_context(self.diagram, self.station, self.scenario)
 
     def apply(self, root_context: Context, values: dict) -> Context:
-        """Sets the values a Context holds, by dotted key (``uncertainty.mass_scale``,
-        ``disturbance.force`` ..., ``controller.<parameter>``); ValueError naming a key that
-        is not one (it needs a new Diagram: ``holds_in_context``) or a bad value. Returns
-        ``root_context``."""
+        """Sets the values a Context holds, by dotted key.
+
+        Args:
+            root_context: the loop's root Context (changed in place).
+            values: dotted key -> value: ``uncertainty.mass_scale``, ``disturbance.force``,
+                ``disturbance.torque``, ``disturbance.step_force``, ``disturbance.step_torque``,
+                ``controller.<parameter>``.
+
+        Returns:
+            ``root_context``.
+
+        Raises:
+            ValueError: naming a key that a Context does not hold (it needs a new Diagram:
+                ``holds_in_context``) or a bad value.
+        """
         structural = sorted(k for k in values if not holds_in_context(k))
         if structural:
             raise ValueError(f"{structural[0]} is not held in a Context: it needs a Diagram "
@@ -138,15 +173,31 @@ class ClosedLoop:
             self.controller.set_parameters(root_context, **parameters)
         return root_context
 
-    def set_mass_scale(self, root_context: Context, scale: float):
-        """Makes every body of the simulated plant ``scale`` x the nominal masses and inertias
-        in ``root_context`` (each body keeps its unit inertia, so this equals a plant built
-        with those masses to the last bit). ValueError outside the range a scenario's
-        ``uncertainty.mass_scale`` may take, (0, MAX_MASS_SCALE]."""
+    def set_mass_scale(self, root_context: Context, scale: float) -> None:
+        """Makes every body of the simulated plant ``scale`` x its nominal mass and inertia.
+
+        Each body keeps its unit inertia, so this equals a plant built with those masses to
+        the last bit.
+
+        Args:
+            root_context: the loop's root Context (changed in place).
+            scale: the factor, in (0, MAX_MASS_SCALE] as a scenario's
+                ``uncertainty.mass_scale``.
+
+        Raises:
+            ValueError: ``scale`` is not a finite number in that range.
+        """
         set_mass_scale(self.gsp, root_context, scale)
 
     def mass_scale(self, root_context: Context) -> float:
-        """The simulated platform's mass over the nominal one, as held in ``root_context``."""
+        """The simulated platform's mass over the nominal one.
+
+        Args:
+            root_context: the loop's root Context.
+
+        Returns:
+            The scale it holds.
+        """
         plant_context = self.gsp.plant.GetMyContextFromRoot(root_context)
         return self.gsp.platform.get_mass(plant_context) / self.gsp.platform.default_mass()
 
@@ -252,7 +303,7 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
                       *, geometry: GspGeometry | None = None,
                       plant_geometry: GspGeometry | None = None,
                       with_estimator: bool | None = None, meshcat: Meshcat | None = None,
-                      drives=None,
+                      drives: DriveParameters | None = None,
                       prebuild: Callable[[DiagramBuilder, ClosedLoopHandles],
                                          OutputPort | None] | None = None,
                       desired: DesiredSamples | None = None) -> ClosedLoop:
@@ -271,6 +322,27 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
     ``desired``: the desired samples instead of the scenario's trajectory (a cueing filter's
     poses, ``DesiredSamples.from_poses``): at every step of the run and one beyond, on the
     grid k · ``time_step`` (checked, and against the stroke, as the scenario's).
+
+    Args:
+        scenario: the run's scenario (``load_scenario``).
+        controller: a controller reference, a ``LegController``, or None for the scenario's.
+        geometry: the platform the model and the FK estimator assume.
+        plant_geometry: the simulated platform (default: ``geometry``).
+        with_estimator: add the FK estimator and the model (default: the controller's
+            ``uses_model``).
+        meshcat: a Meshcat to show the run in, live.
+        drives: electric drive parameters (default: the scenario's ``drives``).
+        prebuild: ``prebuild(builder, handles)`` adds systems before the Diagram is built and
+            returns the port that drives the station, or None.
+        desired: desired samples instead of the scenario's trajectory.
+
+    Returns:
+        The built loop; ``simulate(loop)`` runs it.
+
+    Raises:
+        ValueError: the scenario names no controller and none is given, a controller that
+            uses the model without the estimator, desired samples that are short, off the
+            grid or leave the stroke.
     """
     controller, name = _resolve_controller(scenario, controller)
     geometry = geometry or scenario.load_geometry()
@@ -364,7 +436,15 @@ class Run:
     """A run: logged signals by name (``time`` first, then one row per step, up to where it
     stopped), the wall time of ``AdvanceTo``, and its ``status``: "ok", or "diverged" with the
     ``DivergenceError`` that stopped it (its time and signal). A diverged run's signals are for
-    looking at what happened, not results."""
+    looking at what happened, not results.
+
+    Attributes:
+        loop: the loop that ran.
+        signals: signal name -> (steps, size) array (``time`` first).
+        wall_time_s: the wall time of ``Simulator.AdvanceTo`` (s).
+        status: "ok" or "diverged".
+        failure: the error that stopped a diverged run (None if it ran to the end).
+    """
 
     loop: ClosedLoop
     signals: dict[str, np.ndarray]
@@ -380,7 +460,19 @@ def simulate(loop: ClosedLoop, context: Context | None = None,
     its random seed) and collects the
     logs. A run that diverges (loop gap above 1 mm, non-finite force, no FK pose) stops at that
     step and comes back with status "diverged". ``realtime_rate`` paces it (e.g. 1.0 for a
-    live view); default: as fast as it goes."""
+    live view); default: as fast as it goes.
+
+    Args:
+        loop: a loop from ``build_closed_loop``.
+        context: the root Context to run from (default ``loop.default_context()``).
+        realtime_rate: the pace as a multiple of real time, positive; None: unpaced.
+
+    Returns:
+        The run: its signals, wall time and status.
+
+    Raises:
+        ValueError: a ``realtime_rate`` that is not positive.
+    """
     context = context or loop.default_context()
     simulator = Simulator(loop.diagram, context)
     ApplySimulatorConfig(loop.scenario.simulator_config, simulator)

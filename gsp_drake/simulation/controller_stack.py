@@ -10,7 +10,7 @@ commands leg forces (the other side of the station's boundary).
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
 from gsp_drake.control.base import LegController
@@ -23,7 +23,31 @@ from gsp_drake.simulation.scenarios import ScenarioConfig
 
 @dataclasses.dataclass
 class ControllerStack:
-    """The stack's Diagram (a subsystem of the loop) and handles to what is inside it."""
+    """The stack's Diagram (a subsystem of the loop) and handles to what is inside it.
+
+    The desired trajectory, the FK estimator, the leg-space model and the controller: what a
+    controller computer runs. ``pose_estimate`` and ``fk_status`` exist only with the
+    estimator.
+
+    .. pydrake_system::
+
+        name: controller_stack
+        input_ports:
+        - leg_lengths
+        - leg_velocities
+        output_ports:
+        - leg_force_command
+        - desired_pose
+        - pose_estimate
+        - fk_status
+
+    Attributes:
+        diagram: the stack's Diagram.
+        controller: the controller.
+        trajectory: the desired trajectory's Diagram.
+        estimator: the FK estimator (None without it).
+        dynamics_model: the leg-space model system (None without it).
+    """
 
     diagram: Diagram
     controller: LegController
@@ -31,8 +55,15 @@ class ControllerStack:
     estimator: FkEstimator | None
     dynamics_model: LegSpaceDynamicsSystem | None
 
-    def port(self, name: str):
-        """An exported port of the stack by name."""
+    def port(self, name: str) -> InputPort | OutputPort:
+        """An exported port of the stack by name.
+
+        Args:
+            name: an input or output port's name (see the block above).
+
+        Returns:
+            The Diagram's port.
+        """
         if self.diagram.HasInputPort(name):
             return self.diagram.GetInputPort(name)
         return self.diagram.GetOutputPort(name)

@@ -353,7 +353,7 @@ def make_cueing_filter(parameters: CueingParameters | None = None, *, time_step:
     only what the tilt does not (yet) give, and a vehicle at rest gives e = 0 whatever the
     scale. Their Euler-rate transformation of the body rates is left out (small angles).
     The nonlinear pieces (the gravity residual, the rotation to the base frame, asin, the
-    quaternion) are ``SymbolicVectorSystem``s, evaluated in C++ like the primitives.
+    quaternion) are ``SymbolicVectorSystem`` systems, evaluated in C++ like the primitives.
 
     So in a sustained specific force the tilt gives it through gravity and e → 0: the
     translational channel renders only what the tilt does not (yet) give, and in a

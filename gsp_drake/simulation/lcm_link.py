@@ -9,13 +9,14 @@ A command is checked where it is decoded (``decode_command``): a message that is
 unknown mode is counted and never applied. The gate then applies the newest command if it is
 not older than the last one applied (by the sequence number of the status it answers), does
 not answer a status not yet sent, is younger than ``command_expire`` and asks to run; in every
-other case the drives hold the platform where it is with their own position loop (the last
-applied force, plus stiffness times the length error, minus damping times the velocity), and
-the status says why in its fault bits.
+other case the drives hold the platform where it is with their own position loop (a PID on
+each leg's length about the lengths when the hold began), and the status says why in its
+fault bits.
 """
 
 import dataclasses
 import math
+import struct
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -34,6 +35,10 @@ FAULT_BITS = {name: getattr(lcmt_gsp_status, name) for name in dir(lcmt_gsp_stat
               if name.startswith("FAULT_")}
 _COMMAND_FINGERPRINT = lcmt_gsp_command._get_packed_fingerprint()
 _STATUS_FINGERPRINT = lcmt_gsp_status._get_packed_fingerprint()
+# The messages' wire layout (big-endian, as lcm-gen's encoders; tests/test_lcm_messages.py
+# checks these against them): packed directly, ~3 us where the generated classes take ~25.
+_COMMAND_LAYOUT = struct.Struct(">qq6db")
+_STATUS_LAYOUT = struct.Struct(">qq6d6d6diqq")
 _COMMAND_SIZE = len(lcmt_gsp_command().encode())
 _STATUS_SIZE = len(lcmt_gsp_status().encode())
 # link_status: what the gate decided at a step, logged and read by the status.
@@ -81,38 +86,46 @@ def decode_command(data: bytes) -> tuple[Command | None, str]:
         return None, "another type"
     if len(data) != _COMMAND_SIZE:
         return None, "malformed"
-    try:
-        message = lcmt_gsp_command.decode(data)
-    except Exception:  # noqa: BLE001 - any decode failure is a malformed message
-        return None, "malformed"
-    forces = np.array(message.leg_forces, dtype=float)
-    if not np.all(np.isfinite(forces)):
+    utime, sequence, *forces, mode = _COMMAND_LAYOUT.unpack_from(data, 8)
+    if not all(map(math.isfinite, forces)):
         return None, "non-finite forces"
-    forces.flags.writeable = False
-    if message.mode not in MODES:
+    if mode not in MODES:
         return None, "unknown mode"
-    return Command(int(message.utime), int(message.status_sequence), forces,
-                   int(message.mode)), ""
+    forces = np.array(forces)
+    forces.flags.writeable = False
+    return Command(utime, sequence, forces, mode), ""
+
+
 
 
 def encode_command(*, utime: int, status_sequence: int, leg_forces, mode: int = MODE_RUN
                    ) -> bytes:
     """An ``lcmt_gsp_command`` as bytes; ValueError for non-finite forces or a bad mode (a
     controller never sends what the station would refuse)."""
-    forces = np.asarray(leg_forces, dtype=float).reshape(-1)
-    if forces.shape != (6,) or not np.all(np.isfinite(forces)):
+    forces = [float(f) for f in leg_forces]
+    if len(forces) != 6 or not all(map(math.isfinite, forces)):
         raise ValueError(f"leg_forces must be six finite numbers, got {forces}")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
-    message = lcmt_gsp_command()
-    message.utime = int(utime)
-    message.status_sequence = int(status_sequence)
-    message.leg_forces = forces.tolist()
-    message.mode = int(mode)
-    return message.encode()
+    return _COMMAND_FINGERPRINT + _COMMAND_LAYOUT.pack(int(utime), int(status_sequence),
+                                                       *forces, int(mode))
 
 
-def decode_status(data: bytes) -> tuple[lcmt_gsp_status | None, str]:
+@dataclasses.dataclass(frozen=True)
+class Status:
+    """A decoded ``lcmt_gsp_status`` (the same fields; readings as tuples)."""
+
+    utime: int
+    sequence: int
+    leg_lengths: tuple
+    leg_velocities: tuple
+    drive_currents: tuple
+    fault_bits: int
+    cycle_count: int
+    missed_cycles: int
+
+
+def decode_status(data: bytes) -> tuple[Status | None, str]:
     """(the status, "") or (None, why), as ``decode_command``; non-finite leg readings are
     "non-finite readings" (a controller never steps on them)."""
     data = bytes(data)
@@ -120,14 +133,11 @@ def decode_status(data: bytes) -> tuple[lcmt_gsp_status | None, str]:
         return None, "another type"
     if len(data) != _STATUS_SIZE:
         return None, "malformed"
-    try:
-        message = lcmt_gsp_status.decode(data)
-    except Exception:  # noqa: BLE001
-        return None, "malformed"
-    if not (all(map(math.isfinite, message.leg_lengths))
-            and all(map(math.isfinite, message.leg_velocities))):
+    v = _STATUS_LAYOUT.unpack_from(data, 8)
+    readings = v[2:14]
+    if not all(map(math.isfinite, readings)):
         return None, "non-finite readings"
-    return message, ""
+    return Status(v[0], v[1], v[2:8], v[8:14], v[14:20], v[20], v[21], v[22]), ""
 
 
 class CommandSerializer(SerializerInterface):
@@ -208,12 +218,13 @@ class CommandGate(LeafSystem):
     """
 
     def __init__(self, *, period: float, command_expire: float, hold_stiffness: float,
-                 hold_damping: float):
+                 hold_damping: float, hold_integral: float = 0.0):
         super().__init__()
         self._period = float(period)
         self._expire = float(command_expire)
         self._kp = float(hold_stiffness)
         self._kd = float(hold_damping)
+        self._ki = float(hold_integral)
         self.command_message_input = self.DeclareAbstractInputPort(
             "command_message", AbstractValue.Make(Received()))
         self.leg_lengths_input = self.DeclareVectorInputPort("leg_lengths", 6)
@@ -282,9 +293,9 @@ class CommandGate(LeafSystem):
             bits |= lcmt_gsp_status.FAULT_HOLD
             force = None
             new[_S["hold_cycles"]] += 1
-            if not x[_S["holding"]]:  # the hold begins: from the last applied force
+            if not x[_S["holding"]]:  # the hold begins: its integral from zero
                 new[_S["holding"]] = 1.0
-                new[_HOLD_FORCE] = x[_LAST_FORCE]
+                new[_HOLD_FORCE] = 0.0
             applied = -1.0
         else:
             new[_S["holding"]] = 0.0
@@ -300,10 +311,11 @@ class CommandGate(LeafSystem):
         return force, status, new
 
     def _calc_force(self, context, output: BasicVector):
-        """The command's forces, or the drives' position loop: the last applied force, plus
+        """The command's forces, or the drives' position loop (PID on each leg's length):
         stiffness times the error to the lengths latched when the hold began (the lengths now,
-        at its first step), minus damping times the velocity. A leg with no reading (NaN)
-        keeps its last force."""
+        at its first step), plus the integral of that error times ``hold_integral`` (which
+        finds the platform's static load), minus damping times the velocity. A leg with no
+        reading (NaN) gets no correction."""
         force, _, new = self._decision.Eval(context)
         if force is not None:
             output.SetFromVector(force)
@@ -322,9 +334,15 @@ class CommandGate(LeafSystem):
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).get_value()
         new = self._decision.Eval(context)[2]
-        if new[_S["holding"]] and not x[_S["holding"]]:
+        if new[_S["holding"]]:
             new = new.copy()  # the cached decision is not ours to change
-            new[_HOLD_LENGTH] = self.leg_lengths_input.Eval(context)
+            r = self.leg_lengths_input.Eval(context)
+            if not x[_S["holding"]]:
+                new[_HOLD_LENGTH] = r
+            else:
+                error = new[_HOLD_LENGTH] - r
+                error[~np.isfinite(error)] = 0.0
+                new[_HOLD_FORCE] += self._ki * self._period * error
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
 
     def counts(self, context) -> dict[str, int]:
@@ -336,8 +354,9 @@ class CommandGate(LeafSystem):
 
 
 class RealtimeClock:
-    """The wall clock of a paced station: a status published after its own time is a missed
-    cycle (the station ran behind real time). Outside any Context: wall time is not state."""
+    """The wall clock of a paced station: a status published more than half a period after
+    its own time is a missed cycle (the station ran behind real time). Outside any Context:
+    wall time is not state."""
 
     def __init__(self):
         import time
@@ -361,11 +380,11 @@ class RealtimeClock:
         """Lets the station's time fall ``seconds`` behind the wall clock for good."""
         self.slipped_s += seconds
 
-    def missed(self, t: float, cycle: int) -> int:
+    def missed(self, t: float, cycle: int, period: float = 0.0) -> int:
         """Missed cycles so far, counting ``cycle`` (at station time ``t``) once."""
         if self._start is not None and cycle > self._last_cycle:
             self._last_cycle = cycle
-            if self._now() - self._start - self.slipped_s > t:
+            if self._now() - self._start - self.slipped_s > t + 0.5 * period:
                 self._missed += 1
         return self._missed
 
@@ -411,16 +430,11 @@ class StatusSender(LeafSystem):
             bits |= lcmt_gsp_status.FAULT_CURRENT_LIMITED
         if np.any(station[:6] > self._gap_limit):
             bits |= lcmt_gsp_status.FAULT_LOOP_GAP
-        message = lcmt_gsp_status()
-        message.utime = int(round(t * 1e6))
-        message.sequence = cycle
-        message.leg_lengths = self.leg_lengths_input.Eval(context).tolist()
-        message.leg_velocities = self.leg_velocities_input.Eval(context).tolist()
-        message.drive_currents = self.drive_currents_input.Eval(context).tolist()
-        message.fault_bits = bits
-        message.cycle_count = cycle
-        message.missed_cycles = self._clock.missed(t, cycle) if self._clock else 0
-        output.set_value(message.encode())
+        missed = self._clock.missed(t, cycle, self._period) if self._clock else 0
+        output.set_value(_STATUS_FINGERPRINT + _STATUS_LAYOUT.pack(
+            int(round(t * 1e6)), cycle, *self.leg_lengths_input.Eval(context),
+            *self.leg_velocities_input.Eval(context), *self.drive_currents_input.Eval(context),
+            bits, cycle, missed))
 
 
 def check_lcm_url(url: str, *, allow_network: bool = False) -> str:
@@ -457,3 +471,43 @@ def check_lcm_url(url: str, *, allow_network: bool = False) -> str:
         return (f"warning: ttl={ttl}: status and commands leave this host unauthenticated; "
                 "anyone on the network can read them and command the platform")
     return ""
+
+
+class OneStepActuationDelay(LeafSystem):
+    """The direct closed loop's model of the bus: the plant at t_k gets the command computed
+    at t_(k-1), as the station does over LCM (the command answering status k reaches the
+    drives at step k+1). It latches in an unrestricted update, as the discrete plant steps,
+    so it reads the command of t_(k-1) before the plant's step changes the legs (a discrete
+    ``ZeroOrderHold`` would latch after it, mixing in the legs of t_k). Starts at zero, as
+    the station's hold at rest does.
+
+    .. pydrake_system::
+
+        name: OneStepActuationDelay
+        input_ports:
+        - leg_force_command
+        output_ports:
+        - delayed_leg_force_command
+    """
+
+    def __init__(self, period: float):
+        super().__init__()
+        self.DeclareVectorInputPort("leg_force_command", 6)
+        self._state = self.DeclareDiscreteState(6)
+        self.DeclareStateOutputPort("delayed_leg_force_command", self._state)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(float(period), 0.0, self._latch)
+
+    def _latch(self, context, state):
+        state.get_mutable_discrete_state(self._state).SetFromVector(
+            self.get_input_port().Eval(context))
+
+
+def with_actuation_delay(period: float):
+    """A ``build_closed_loop(prebuild=...)`` that puts a ``OneStepActuationDelay`` between
+    the controller stack and the station: the direct loop that ``simulate --over-lcm`` equals
+    to the last bit."""
+    def prebuild(builder, handles):
+        delay = builder.AddNamedSystem("actuation_delay", OneStepActuationDelay(period))
+        builder.Connect(handles.stack.port("leg_force_command"), delay.get_input_port())
+        return delay.get_output_port()
+    return prebuild

@@ -122,19 +122,22 @@ class HardwareLinkConfig:
       send ``hold`` and stop (exit 1);
     - ``status_timeout`` (s): no status for this long ends the controller (exit 1), and a
       station waits that long for a controller's first command before it holds and counts;
-    - ``hold_stiffness`` (N/m), ``hold_damping`` (N s/m): the drives' own position loop that
-      holds the platform where it was (each leg: the last applied force, plus stiffness times
-      the length error, minus damping times the velocity). The defaults are a stiff loop for
-      Table 1's 1.5 kg platform at 1 kHz: k h^2 / m_leg ~ 0.06, c h / m_leg ~ 0.3 (stable with
-      margin), a 3 N leg load moving it 0.15 mm.
+    - ``hold_stiffness`` (N/m), ``hold_integral`` (N/(m s)), ``hold_damping`` (N s/m): the
+      drives' own position loop that holds the platform where it was, a PID on each leg's
+      length about the lengths latched when the hold began (the integral from zero finds the
+      static load). The defaults are a stiff, well damped loop for Table 1's 1.5 kg platform
+      at 1 kHz (per leg ~0.35 kg: k h^2 / m ~ 0.3, c h / m ~ 1.7, inside the sampled loop's
+      stability region; 3e5 and 800 ring): measured in Case 2 (``tests/test_over_lcm.py``),
+      a platform moving at 0.13 m/s stays within 0.73 mm of where the hold began.
     """
 
     command_expire: float = 0.005
     status_expire: float = 0.005
     status_fault_limit: int = 20
     status_timeout: float = 1.0
-    hold_stiffness: float = 2.0e4
-    hold_damping: float = 100.0
+    hold_stiffness: float = 1.0e5
+    hold_integral: float = 1.0e6
+    hold_damping: float = 600.0
 
 
 def _plant_config():
@@ -264,6 +267,7 @@ class ScenarioConfig:
                 "must be a positive integer")
         number("hardware.hold_stiffness", link.hold_stiffness, 0.0, 1e9)
         number("hardware.hold_damping", link.hold_damping, 0.0, 1e9)
+        number("hardware.hold_integral", link.hold_integral, 0.0, 1e12)
         if self.controller is not None and not isinstance(self.controller, ControllerConfig):
             bad("controller", self.controller, "must be {name: ..., parameters: {...}}")
         if self.geometry is not None and not isinstance(self.geometry, (str, dict)):

@@ -17,7 +17,7 @@ import dataclasses
 
 import numpy as np
 from pydrake.common import RandomDistribution
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
@@ -37,13 +37,47 @@ from gsp_drake.simulation.sensors import make_leg_sensors
 from gsp_drake.simulation.watchdog import LoopClosureWatchdog
 
 LOOP_GAP_LIMIT_M = 1e-3
+"""The largest loop-closure gap (m) a run may reach; beyond it the run stops as diverged."""
 # status = the six loop-closure gaps (m), then six flags: a leg's drive current limited (1).
 STATUS_SIZE = 12
 
 
 @dataclasses.dataclass
 class Station:
-    """The station's Diagram (a subsystem of the loop) and handles to what is inside it."""
+    """The station's Diagram (a subsystem of the loop) and handles to what is inside it.
+
+    The platform behind a port boundary: what a real platform's driver would expose.
+    ``applied_leg_forces`` exists only where it differs from the command (saturation, a failed
+    leg, drives); ``platform_pose_true``, ``plant_state`` and ``loop_closure_gaps`` are for
+    tests, logs and plots, not for a controller.
+
+    .. pydrake_system::
+
+        name: station
+        input_ports:
+        - leg_force_command
+        output_ports:
+        - leg_lengths
+        - leg_velocities
+        - drive_currents
+        - status
+        - platform_pose_true
+        - plant_state
+        - applied_leg_forces
+        - loop_closure_gaps
+        - query_object
+
+    Attributes:
+        diagram: the station's Diagram.
+        gsp: the simulated plant's handles.
+        geometry: the true platform.
+        disturbance: the platform disturbance system.
+        watchdog: the loop-closure watchdog.
+        sensor_faults: the sensor-fault system (None without sensor faults).
+        noise: the sensor noise's RandomSource (None without noise).
+        drives: the electric drives' systems (None: ideal force sources).
+        commanded_is_applied: no saturation, failed leg or drives between command and plant.
+    """
 
     diagram: Diagram
     gsp: GspPlant
@@ -55,8 +89,15 @@ class Station:
     drives: DriveSystems | None  # None: ideal force sources
     commanded_is_applied: bool  # no saturation, failed leg or drives between them
 
-    def port(self, name: str):
-        """An exported port of the station by name."""
+    def port(self, name: str) -> InputPort | OutputPort:
+        """An exported port of the station by name.
+
+        Args:
+            name: an input or output port's name (see the block above).
+
+        Returns:
+            The Diagram's port.
+        """
         if self.diagram.HasInputPort(name):
             return self.diagram.GetInputPort(name)
         return self.diagram.GetOutputPort(name)

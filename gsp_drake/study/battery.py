@@ -4,20 +4,20 @@ engine (Dask), and the scorecard's metrics from its results.
 The battery, per controller (every run 2 s at 1 ms, the plant 1.2 x the model unless the grid
 says otherwise; errors are the final-second average tracking error, mean of the six legs):
 
-=========== ================================================== ==========================
-part        runs                                               metrics
-=========== ================================================== ==========================
-case2       Case 2 (complex trajectory)                        error, convergence, effort,
-                                                               force total variation
-case3       Case 3 with its step at 50, 100, 150 N (z) and      error per step
-            its 10 N m torque
-robustness  Case 3 over mass scale {0.6, 0.8, 1, 1.2, 1.5, 2}   share of cells < 1 mm
-            x step {0, 50, 100, 150} N
-noise       Case 2, leg-length noise sigma 1e-4 and 1e-3 m      error per sigma
-quantization Case 2, encoder resolution 1e-5 m                 error
-delay       Case 2, sensor delay 2 steps                       error
-saturation  Case 2, forces saturated at 150 N                  error
-=========== ================================================== ==========================
+============ ================================================== ==========================
+part         runs                                               metrics
+============ ================================================== ==========================
+case2        Case 2 (complex trajectory)                        error, convergence, effort,
+                                                                force total variation
+case3        Case 3 with its step at 50, 100, 150 N (z) and     error per step
+             its 10 N m torque
+robustness   Case 3 over mass scale {0.6, 0.8, 1, 1.2, 1.5, 2}  share of cells < 1 mm
+             x step {0, 50, 100, 150} N
+noise        Case 2, leg-length noise sigma 1e-4 and 1e-3 m     error per sigma
+quantization Case 2, encoder resolution 1e-5 m                  error
+delay        Case 2, sensor delay 2 steps                       error
+saturation   Case 2, forces saturated at 150 N                  error
+============ ================================================== ==========================
 
 Every run's status is kept: a diverged or failed run scores as failed, named in
 ``failed_runs`` (and its metrics are absent, never made up). Runs shared by two parts (Case 3

@@ -1,0 +1,169 @@
+"""Real-time benchmark of the LCM link: ``gsp-drake hardware-sim`` and ``gsp-drake control`` as
+two processes over UDP multicast at 1 kHz, in a network namespace of this script's own (root:
+``ip netns``; traffic stays on its loopback).
+
+    sudo python scripts/realtime_benchmark.py                # 60 s each, then the variants
+    sudo python scripts/realtime_benchmark.py --duration 20 --variant-duration 10 --repeats 1
+
+For the proposed controller (finite_time_smc) and PD it reports the controller's latency
+from a status received to its command published (p50, p99, max), the share of statuses it
+answered within the period, and the station's side (the share of cycles that applied the
+answer to the status before, and the cycles it ran late), medians over ``--repeats`` runs.
+Then, for the proposed controller, what each real-time setting changes, one at a time over a
+baseline measured in the same run: CPU pinning (os.sched_setaffinity), gc.freeze() and
+gc.disable() in the loop, busy-waiting instead of sleeping, and SCHED_FIFO (where permitted).
+Writes ``--out``/realtime_benchmark.json and prints a markdown table.
+"""
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import uuid
+from pathlib import Path
+
+GOAL_P99_S = 500e-6
+GOAL_ON_TIME = 0.999
+
+VARIANTS = {  # name: (station arguments, controller arguments)
+    "baseline (no pinning, sleep, gc on)": (["--gc", "on"], ["--gc", "on"]),
+    "+ gc frozen": ([], []),
+    "+ gc frozen, pinned": (["--cpu", "0"], ["--cpu", "1"]),
+    "+ gc frozen, pinned, busy-wait": (["--cpu", "0", "--busy-wait"],
+                                       ["--cpu", "1", "--busy-wait"]),
+    "+ gc frozen, pinned, busy-wait, SCHED_FIFO 50": (
+        ["--cpu", "0", "--busy-wait", "--rt-priority", "50"],
+        ["--cpu", "1", "--busy-wait", "--rt-priority", "50"]),
+}
+BEST = "+ gc frozen, pinned, busy-wait"
+
+
+def _netns():
+    name = f"gsp-bench-{uuid.uuid4().hex[:8]}"
+    subprocess.run(["ip", "netns", "add", name], check=True)
+    for command in (["ip", "link", "set", "lo", "up"],
+                    ["ip", "link", "set", "lo", "multicast", "on"],
+                    ["ip", "route", "add", "224.0.0.0/4", "dev", "lo"]):
+        subprocess.run(["ip", "netns", "exec", name, *command], check=True)
+    return name
+
+
+def run_pair(netns, controller, duration, station_args, controller_args, folder):
+    """One run of the two programs; (the controller's timing, the station's timing, its
+    metrics)."""
+    common = ["--scenario", "complex_trajectory", "--duration", str(duration)]
+    gsp = ["ip", "netns", "exec", netns, sys.executable, "-m", "gsp_drake.cli"]
+    with open(folder / "station.log", "w") as station_log, \
+            open(folder / "control.log", "w") as control_log:
+        station = subprocess.Popen([*gsp, "hardware-sim", *common, "--out",
+                                    str(folder / "station"), *station_args],
+                                   stdout=station_log, stderr=subprocess.STDOUT)
+        control = subprocess.Popen([*gsp, "control", *common, "--controller", controller,
+                                    "--out", str(folder / "control"), *controller_args],
+                                   stdout=control_log, stderr=subprocess.STDOUT)
+        control_status = control.wait(timeout=duration + 120)
+        station_status = station.wait(timeout=120)
+    if station_status != 0 or not (folder / "control" / "timing.json").exists():
+        raise RuntimeError(f"a run failed (station {station_status}, controller "
+                           f"{control_status}): see {folder}")
+    read = lambda path: json.loads(path.read_text())  # noqa: E731
+    return (read(folder / "control" / "timing.json"), read(folder / "station" / "timing.json"),
+            read(folder / "station" / "station.json"), control_status)
+
+
+def summary(runs):
+    """Medians over repeats of what the table shows."""
+    def median(values):
+        values = [v for v in values if v is not None]
+        return statistics.median(values) if values else None
+
+    return {
+        "latency_p50_s": median(c["latency_p50_s"] for c, *_ in runs),
+        "latency_p99_s": median(c["latency_p99_s"] for c, *_ in runs),
+        "latency_max_s": median(c["latency_max_s"] for c, *_ in runs),
+        "on_time_share": median(c["on_time_share"] for c, *_ in runs),
+        "station_on_time_share": median(s["on_time_share"] for _, s, *_ in runs),
+        "station_late_cycles": median(s["station_missed_realtime_cycles"] for _, s, *_ in runs),
+        "tracking_error_m": median(max(m.get("average_tracking_error_m") or [float("nan")])
+                                   for *_, m, _ in runs),
+        "controller_exit": [status for *_, status in runs],
+        "repeats": len(runs),
+    }
+
+
+def _us(seconds):
+    return "-" if seconds is None else f"{seconds * 1e6:.0f}"
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=60.0,
+                        help="seconds of each controller's run at the best settings")
+    parser.add_argument("--variant-duration", type=float, default=20.0,
+                        help="seconds of each real-time variant's run (0: skip them)")
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--out", default="realtime_benchmark")
+    args = parser.parse_args(argv)
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        sys.exit("realtime_benchmark: needs root and iproute2 (it makes a network namespace)")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    netns = _netns()
+    results = {"duration_s": args.duration, "variant_duration_s": args.variant_duration,
+               "cpus": len(os.sched_getaffinity(0)), "controllers": {}, "variants": {}}
+    try:
+        with tempfile.TemporaryDirectory() as scratch:
+            scratch = Path(scratch)
+
+            def measure(controller, duration, station_args, controller_args):
+                runs = []
+                for _ in range(args.repeats):
+                    folder = Path(tempfile.mkdtemp(dir=scratch))
+                    runs.append(run_pair(netns, controller, duration, station_args,
+                                         controller_args, folder))
+                return summary(runs)
+
+            for controller in ("finite_time_smc", "pd"):
+                results["controllers"][controller] = measure(controller, args.duration,
+                                                             *VARIANTS[BEST])
+                print(f"{controller}: {results['controllers'][controller]}", flush=True)
+            if args.variant_duration > 0:
+                for name, (station_args, controller_args) in VARIANTS.items():
+                    results["variants"][name] = measure("finite_time_smc",
+                                                        args.variant_duration, station_args,
+                                                        controller_args)
+                    print(f"{name}: {results['variants'][name]}", flush=True)
+    finally:
+        subprocess.run(["ip", "netns", "del", netns], check=False)
+    (out / "realtime_benchmark.json").write_text(json.dumps(results, indent=1) + "\n")
+    print(f"\n{args.duration:g} s at 1 kHz, two processes over UDP multicast "
+          f"({results['cpus']} CPUs), settings '{BEST}', medians of {args.repeats}:\n")
+    print("| controller | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
+          "station cycles on the previous answer | station cycles late | goal p99 <= 500 us, "
+          ">= 99.9 % |")
+    print("|---|---|---|---|---|---|---|---|")
+    for controller, r in results["controllers"].items():
+        met = (r["latency_p99_s"] or 1) <= GOAL_P99_S and r["on_time_share"] >= GOAL_ON_TIME
+        print(f"| {controller} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
+              f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
+              f"{r['station_on_time_share']:.2%} | {r['station_late_cycles']} | "
+              f"{'met' if met else 'not met'} |")
+    if results["variants"]:
+        print(f"\nfinite_time_smc, {args.variant_duration:g} s each, one setting added at a "
+              "time:\n")
+        print("| settings | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
+              "station cycles on the previous answer | station cycles late |")
+        print("|---|---|---|---|---|---|---|")
+        for name, r in results["variants"].items():
+            print(f"| {name} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
+                  f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
+                  f"{r['station_on_time_share']:.2%} | {r['station_late_cycles']} |")
+    print(f"\nwrote {out / 'realtime_benchmark.json'}")
+
+
+if __name__ == "__main__":
+    main()

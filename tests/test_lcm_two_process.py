@@ -1,0 +1,139 @@
+"""``gsp-drake hardware-sim`` and ``gsp-drake control`` as two processes over UDP multicast, in
+a network namespace of the test's own (``ip netns``: its loopback only, multicast on, the
+route 224.0.0.0/4 on lo), so no packet leaves it. Needs root (``.ci/run`` runs as root)."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import uuid
+
+import numpy as np
+import pytest
+
+from gsp_drake.control.registry import make_controller
+from gsp_drake.lcmtypes import lcmt_gsp_status
+from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
+from gsp_drake.simulation.lcm_link import LINK_STATUS, with_actuation_delay
+from gsp_drake.simulation.scenarios import load_scenario
+from gsp_drake.study import cases
+
+pytestmark = pytest.mark.skipif(
+    os.geteuid() != 0 or shutil.which("ip") is None,
+    reason="a network namespace needs root and iproute2 (.ci/run has both)")
+
+
+@pytest.fixture
+def netns():
+    name = f"gsp-test-{uuid.uuid4().hex[:8]}"
+    subprocess.run(["ip", "netns", "add", name], check=True)
+    try:
+        for command in (["ip", "link", "set", "lo", "up"],
+                        ["ip", "link", "set", "lo", "multicast", "on"],
+                        ["ip", "route", "add", "224.0.0.0/4", "dev", "lo"]):
+            subprocess.run(["ip", "netns", "exec", name, *command], check=True)
+        yield name
+    finally:
+        subprocess.run(["ip", "netns", "del", name], check=False)
+
+
+def _start(netns, *arguments, log):
+    """``gsp-drake ARGUMENTS`` inside the namespace, its output to ``log``."""
+    return subprocess.Popen(["ip", "netns", "exec", netns, sys.executable, "-m",
+                             "gsp_drake.cli", *arguments],
+                            stdout=log, stderr=subprocess.STDOUT, env={
+                                **os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def _wait_for(path, text, timeout):
+    """Waits until the log ``path`` contains ``text``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{path} never said {text!r}:\n{path.read_text()}")
+
+
+def _pinned(cpu):
+    return ["--cpu", str(cpu), "--busy-wait"] if len(os.sched_getaffinity(0)) > 1 else []
+
+
+def test_two_processes_at_1_khz_track_as_the_in_process_run(netns, tmp_path):
+    duration = 10.0
+    common = ["--scenario", "complex_trajectory", "--duration", str(duration)]
+    with open(tmp_path / "station.log", "w") as station_log, \
+            open(tmp_path / "control.log", "w") as control_log:
+        station = _start(netns, "hardware-sim", *common, "--out", str(tmp_path / "station"),
+                         *_pinned(0), log=station_log)
+        controller = _start(netns, "control", *common, "--controller", "finite_time_smc",
+                            "--out", str(tmp_path / "control"), *_pinned(1), log=control_log)
+        assert controller.wait(timeout=120) == 0, (tmp_path / "control.log").read_text()
+        assert station.wait(timeout=60) == 0, (tmp_path / "station.log").read_text()
+    timing = json.loads((tmp_path / "control" / "timing.json").read_text())
+    assert timing["cycles"] == round(duration * 1000) + 1
+    assert timing["on_time_share"] >= 0.99, timing
+    metrics = json.loads((tmp_path / "station" / "station.json").read_text())
+    assert metrics["status"] == "ok"
+    # The in-process run over LCM equals the direct loop with one step of actuation delay
+    # to the last bit (tests/test_over_lcm.py): that is the reference, run directly.
+    scenario = load_scenario("complex_trajectory", overlay=f"{{duration: {duration}}}")
+
+    reference, _ = cases.run_metrics(simulate(build_closed_loop(
+        scenario, make_controller("finite_time_smc"),
+        prebuild=with_actuation_delay(scenario.time_step))))
+    ratio = np.array(metrics["average_tracking_error_m"]) / np.array(
+        reference["average_tracking_error_m"])
+    assert np.all(ratio < 2.0), ratio
+    station_timing = json.loads((tmp_path / "station" / "timing.json").read_text())
+    assert set(station_timing) >= {"latency_p50_s", "latency_p99_s", "latency_max_s", "cycles",
+                                   "late", "missed", "on_time_share"}
+
+
+def test_killed_controller_station_holds_then_a_new_controller_resumes(netns, tmp_path):
+    duration = 6.0
+    common = ["--scenario", "complex_trajectory", "--duration", str(duration)]
+    logs = {name: tmp_path / f"{name}.log" for name in ("station", "control", "again")}
+    with open(logs["station"], "w") as station_log, open(logs["control"], "w") as first_log, \
+            open(logs["again"], "w") as second_log:
+        station = _start(netns, "hardware-sim", *common, "--out", str(tmp_path / "station"),
+                         log=station_log)
+        first = _start(netns, "control", *common, "--controller", "finite_time_smc",
+                       "--out", str(tmp_path / "first"), log=first_log)
+        _wait_for(logs["control"], "statuses from the station", timeout=60)
+        time.sleep(1.5)
+        os.kill(first.pid, signal.SIGKILL)  # the controller dies mid-run
+        first.wait(timeout=10)
+        _wait_for(logs["station"], "the drives hold the platform", timeout=10)
+        time.sleep(0.5)
+        second = _start(netns, "control", *common, "--controller", "finite_time_smc",
+                        "--out", str(tmp_path / "second"), log=second_log)
+        assert second.wait(timeout=60) == 0, logs["again"].read_text()
+        assert station.wait(timeout=60) == 0, logs["station"].read_text()
+    signals = np.load(tmp_path / "station" / "station.npz")
+    link = signals["link_status"]
+    bits = link[:, LINK_STATUS.index("fault_bits")].astype(int)
+    applied = link[:, LINK_STATUS.index("applied_sequence")]
+    expired = np.flatnonzero(bits & lcmt_gsp_status.FAULT_COMMAND_EXPIRED)
+    assert expired.size, "the station never held"
+    hold = expired[0]
+    last_fresh = np.flatnonzero(applied[:hold] >= 0)[-1]
+    # Within command_expire (5 ms) of the last command it applied, it holds and says so.
+    assert hold - last_fresh <= 6
+    assert np.all(bits[hold] & lcmt_gsp_status.FAULT_HOLD)
+    resumed = hold + np.flatnonzero(applied[hold:] >= 0)[0]
+    p = signals["true_position"]
+    drift = np.linalg.norm(p[hold:resumed] - p[hold], axis=1)
+    assert drift.max() < 1e-3, drift.max()  # held where it was
+    # The new controller's commands answer newer statuses: the station runs on them (a
+    # cycle may still hold if a command comes too late on a busy machine: that is timing,
+    # tested above).
+    assert np.mean(applied[resumed:] >= 0) > 0.95
+    metrics = json.loads((tmp_path / "station" / "station.json").read_text())
+    assert metrics["status"] == "ok"
+    assert metrics["link"]["expired_cycles"] >= 1
+    second = json.loads((tmp_path / "second" / "control.json").read_text())
+    assert second["status"] == "ok" and second["answered"] > 1000
