@@ -149,3 +149,14 @@ def test_the_programs_refuse_a_bus_off_the_host(tmp_path, capsys):
                        "--lcm-url", "udpm://239.255.76.67:7667?ttl=1"])
         assert status == 2
         assert "--allow-network" in capsys.readouterr().err
+
+
+def test_the_programs_refuse_an_in_process_bus_and_a_negative_wait(tmp_path, capsys):
+    from gsp_drake.cli import main
+
+    assert main(["control", "--scenario", "complex_trajectory", "--controller", "pd",
+                 "--out", str(tmp_path), "--lcm-url", "memq://"]) == 2
+    assert "simulate --over-lcm" in capsys.readouterr().err
+    assert main(["hardware-sim", "--scenario", "complex_trajectory", "--out", str(tmp_path),
+                 "--wait-for-controller", "-1"]) == 2
+    assert "must be a number >= 0" in capsys.readouterr().err

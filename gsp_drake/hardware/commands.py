@@ -59,6 +59,16 @@ def add_common_arguments(parser: argparse.ArgumentParser, positive_float):
                              "takes a whole CPU: pin it with --cpu)")
 
 
+def _non_negative(text):
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return value
+
+
 def add_hardware_parsers(subparsers, *, positive_float):
     """Adds ``hardware-sim`` and ``control`` to the CLI's sub-commands (their ``run`` is set
     by the CLI)."""
@@ -66,7 +76,7 @@ def add_hardware_parsers(subparsers, *, positive_float):
         "hardware-sim", help="the station alone (plant, drives, sensors, faults) behind LCM, "
                              "paced at real time: what a real platform's driver is")
     add_common_arguments(station, positive_float)
-    station.add_argument("--wait-for-controller", type=float, default=DEFAULT_WAIT_S,
+    station.add_argument("--wait-for-controller", type=_non_negative, default=DEFAULT_WAIT_S,
                          metavar="S", help="wait up to S s for a controller to answer status 0 "
                          "before the run starts (0: start at once, holding until commands "
                          "come; default 30)")
@@ -100,6 +110,10 @@ def prepare(args) -> tuple[ScenarioConfig, str, RealtimeSettings]:
     real-time settings and the output folder."""
     scenario = scenario_of(args)
     warning = check_lcm_url(scenario.lcm_url, allow_network=args.allow_network)
+    if scenario.lcm_url.startswith("memq"):
+        raise ValueError(f"lcm_url = {scenario.lcm_url!r}: memq:// is a bus inside one "
+                         "process; the two programs need udpm:// (or run both in one "
+                         "process: gsp-drake simulate --over-lcm)")
     settings = RealtimeSettings(cpu=args.cpu, priority=args.rt_priority, gc=args.gc,
                                 busy_wait=args.busy_wait)
     files.writable_folder(args.out)
