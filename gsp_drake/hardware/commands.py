@@ -27,8 +27,8 @@ DEFAULT_WAIT_S = 30.0
 
 
 class LinkError(Exception):
-    """A run that ended for a reason of the link (no controller, the station gone): one line,
-    exit status 1."""
+    """A run that failed (no controller, the station gone, the platform driven past its
+    limits): one line, exit status 1."""
 
 
 def add_common_arguments(parser: argparse.ArgumentParser, positive_float):
@@ -170,6 +170,10 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
          f"fresh one; wrote {out / 'station.json'}, station.npz, station.png, timing.json")
     if interrupted is not None:
         raise interrupted
+    if metrics["status"] != "ok":
+        raise LinkError(f"station: the run diverged at t = {metrics['diverged_at_s']:.4f} s "
+                        f"({metrics['signal']}): {metrics['message']}; the drives were "
+                        f"commanded past the platform's limits (wrote {out / 'station.json'})")
     return metrics
 
 
