@@ -51,9 +51,10 @@ def simulate_over_lcm(scenario: ScenarioConfig, controller: LegController, *,
 
     if not station.start(wait=5.0, pump=pump):
         raise RuntimeError("the in-process controller did not answer the station's status 0")
-    h = scenario.time_step
-    for k in range(1, run_steps(scenario) + 1):
-        if not station.advance_to(k * h):
+    steps = run_steps(scenario)
+    station.cycle(0, steps)
+    for k in range(1, steps + 1):
+        if not station.cycle(k, steps):
             break
         if before_answer is None or before_answer(k, lcm) is not False:
             node.poll(0)

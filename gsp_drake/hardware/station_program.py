@@ -2,14 +2,21 @@
 driver is. Every control period it publishes an ``lcmt_gsp_status`` on ``GSP_STATUS`` and
 applies the newest ``lcmt_gsp_command`` from ``GSP_COMMAND`` (``simulation.lcm_link``).
 
-    LcmInterfaceSystem -- LcmSubscriberSystem(GSP_COMMAND) --> CommandGate --> station
-    station --> StatusSender --> LcmPublisherSystem(GSP_STATUS, every period)
+    receiver: LcmInterfaceSystem -- LcmSubscriberSystem(GSP_COMMAND) --> command_message
+    station:  command_message --> CommandGate --> station --> StatusSender
+              --> LcmPublisherSystem(GSP_STATUS, every period)
 
-Start: the station publishes status 0 (and again every 20 ms) until a controller answers it,
-then its time starts (paced at real time by Drake's Simulator, or stepped by a caller). A
-command answering status k reaches the drives at step k+1: one step of actuation delay, as on
-a real bus. End: at the duration or on a ``stop`` command; the last status has
-``FAULT_STOPPING`` set.
+The receiver is a Diagram of its own, read once a cycle, whose newest message is set on the
+station's ``command_message`` input: Drake's subscriber takes a message in with an unrestricted
+update of a step of zero length, which in the station's Diagram set its whole state again and
+cost ~150 us of every 1 ms cycle (measured), and in its own costs ~20 us.
+
+A cycle k (``StationRun.cycle``) reads the bus (the answers to status k-1), then advances the
+station from t_k - h/2 to t_k + h/2: status k is published at t_k, then the plant steps with
+the newest answer. So a command answering status k reaches the drives at step k+1 (one step
+of actuation delay, as on a real bus), and a controller has the whole period to answer.
+Start: status 0 is published (again every 20 ms) until a controller answers it; the step at t_0
+holds. End: at the duration or on a ``stop`` command; the last status has ``FAULT_STOPPING``.
 """
 
 import dataclasses
@@ -49,6 +56,7 @@ from gsp_drake.simulation.lcm_link import (
     CommandSerializer,
     EncodedSerializer,
     RealtimeClock,
+    Received,
     StatusSender,
     decode_command,
 )
@@ -80,6 +88,7 @@ class HardwareStation:
     geometry: GspGeometry
     lcm: DrakeLcm
     clock: RealtimeClock | None
+    receiver: Diagram  # LcmInterfaceSystem + LcmSubscriberSystem(GSP_COMMAND)
     controller_name: str = "over LCM"
 
     @property
@@ -105,15 +114,12 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
                                       run_steps(scenario) + 1)
     check_within_stroke(desired, geometry, scenario)
     builder = DiagramBuilder()
-    interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
     station = add_station(builder, scenario, geometry=geometry, drives=scenario_drives(scenario))
-    subscriber = builder.AddNamedSystem("command_subscriber", LcmSubscriberSystem(
-        COMMAND_CHANNEL, CommandSerializer(), interface))
     link = scenario.hardware
     gate = builder.AddNamedSystem("command_gate", CommandGate(
         period=h, command_expire=link.command_expire, hold_stiffness=link.hold_stiffness,
         hold_damping=link.hold_damping, hold_integral=link.hold_integral))
-    builder.Connect(subscriber.get_output_port(), gate.command_message_input)
+    builder.ExportInput(gate.command_message_input, "command_message")
     builder.Connect(station.port("leg_lengths"), gate.leg_lengths_input)
     builder.Connect(station.port("leg_velocities"), gate.leg_velocities_input)
     builder.Connect(gate.leg_force_command_output, station.port("leg_force_command"))
@@ -125,15 +131,22 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
     builder.Connect(station.port("status"), sender.station_status_input)
     builder.Connect(gate.link_status_output, sender.link_status_input)
     publisher = builder.AddNamedSystem("status_publisher", LcmPublisherSystem(
-        STATUS_CHANNEL, EncodedSerializer(), interface, publish_period=h))
+        STATUS_CHANNEL, EncodedSerializer(), lcm, publish_period=h))
     builder.Connect(sender.status_message_output, publisher.get_input_port())
     loggers = add_station_loggers(builder, scenario, station,
                                   leg_forces=gate.leg_force_command_output,
                                   extra={"link_status": gate.link_status_output})
     diagram = builder.Build()
     diagram.set_name(f"hardware_station_{scenario.name}")
+    receiver = DiagramBuilder()
+    interface = receiver.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    subscriber = receiver.AddNamedSystem("command_subscriber", LcmSubscriberSystem(
+        COMMAND_CHANNEL, CommandSerializer(), interface))
+    receiver.ExportOutput(subscriber.get_output_port(), "command_message")
+    receiver = receiver.Build()
+    receiver.set_name("command_receiver")
     return HardwareStation(diagram, station, gate, sender, publisher, desired, loggers,
-                           scenario, geometry, lcm, clock)
+                           scenario, geometry, lcm, clock, receiver)
 
 
 class StationRun:
@@ -147,6 +160,13 @@ class StationRun:
         self.context = context or hardware.default_context()
         self.simulator = Simulator(hardware.diagram, self.context)
         ApplySimulatorConfig(hardware.scenario.simulator_config, self.simulator)
+        self._receiver_context = hardware.receiver.CreateDefaultContext()
+        self._receiver = Simulator(hardware.receiver, self._receiver_context)
+        self._receiver_time = 0.0
+        self._newest = hardware.receiver.GetOutputPort("command_message")
+        self._command = hardware.diagram.GetInputPort("command_message").FixValue(
+            self.context, Received())
+        self._received = Received()
         self._answered = False
         self._commands = 0
         self._refused: dict[str, int] = {}
@@ -184,6 +204,7 @@ class StationRun:
         don't wait) for a command answering it, publishing status 0 again every 20 ms;
         ``pump()`` (default: this LCM's ``HandleSubscriptions``) delivers messages. True if a
         controller answered."""
+        self._receiver.Initialize()
         self.simulator.Initialize()
         if wait is None:
             return self._answered
@@ -200,6 +221,25 @@ class StationRun:
                 break
             publisher.ForcedPublish(publisher_context)
         return self._answered
+
+    def read_bus(self):
+        """Delivers what has arrived on the bus to Drake's subscriber (its Diagram's step) and
+        sets the newest message on the station's ``command_message`` input."""
+        self._receiver_time += 1e-6  # any later time: a step pumps the bus once or more
+        self._receiver.AdvanceTo(self._receiver_time)
+        received = self._newest.Eval(self._receiver_context)
+        if received.serial != self._received.serial:
+            self._received = received
+            self._command.GetMutableData().set_value(received)
+
+    def cycle(self, k: int, steps: int) -> bool:
+        """Cycle ``k`` of ``steps``: reads the bus (not at 0: the step at t_0 holds), then
+        advances to t_k + h/2 (publishing status k, stepping with the newest answer), or to
+        t_k at the last. False once the run has ended."""
+        h = self.hardware.scenario.time_step
+        if k > 0:
+            self.read_bus()
+        return self.advance_to((k + 0.5) * h if k < steps else k * h)
 
     def advance_to(self, t: float) -> bool:
         """Steps to ``t``; False once the run has ended (diverged or stopped)."""
@@ -238,7 +278,7 @@ class StationRun:
         clock.start()
         sleep, now = time.sleep, time.perf_counter
         steps = int(round(duration / h))
-        if not self.advance_to(0.5 * h):  # the step at t_0 (status 0 is out already)
+        if not self.cycle(0, steps):  # the step at t_0 (status 0 is out already)
             return
         published = now()
         for k in range(1, steps + 1):
@@ -254,7 +294,7 @@ class StationRun:
                 left = deadline - now()
             self._count()
             published = now()
-            if not self.advance_to((k + 0.5) * h if k < steps else k * h):
+            if not self.cycle(k, steps):
                 break
             if on_step is not None and not on_step(self):
                 break
