@@ -102,7 +102,7 @@ def test_the_docs_show_commands():
 @pytest.mark.parametrize(("where", "command"), COMMANDS,
                          ids=[f"{w}:{c[:60]}" for w, c in COMMANDS])
 def test_every_command_shown_parses(where, command, capsys):
-    argv = shlex.split(command)[1:]
+    argv = shlex.split(command, comments=True)[1:]
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:
