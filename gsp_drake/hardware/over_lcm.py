@@ -51,10 +51,8 @@ def simulate_over_lcm(scenario: ScenarioConfig, controller: LegController, *,
 
     if not station.start(wait=5.0, pump=pump):
         raise RuntimeError("the in-process controller did not answer the station's status 0")
-    steps = run_steps(scenario)
-    station.cycle(0, steps)
-    for k in range(1, steps + 1):
-        if not station.cycle(k, steps):
+    for k in range(1, run_steps(scenario) + 1):
+        if not station.cycle(k):
             break
         if before_answer is None or before_answer(k, lcm) is not False:
             node.poll(0)

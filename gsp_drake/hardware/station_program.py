@@ -11,12 +11,14 @@ station's ``command_message`` input: Drake's subscriber takes a message in with 
 update of a step of zero length, which in the station's Diagram set its whole state again and
 cost ~150 us of every 1 ms cycle (measured), and in its own costs ~20 us.
 
-A cycle k (``StationRun.cycle``) reads the bus (the answers to status k-1), then advances the
-station from t_k - h/2 to t_k + h/2: status k is published at t_k, then the plant steps with
-the newest answer. So a command answering status k reaches the drives at step k+1 (one step
-of actuation delay, as on a real bus), and a controller has the whole period to answer.
-Start: status 0 is published (again every 20 ms) until a controller answers it; the step at t_0
-holds. End: at the duration or on a ``stop`` command; the last status has ``FAULT_STOPPING``.
+A cycle k (``StationRun.cycle``) steps from t_(k-1) to t_k with the command read at the end of
+the cycle before, publishes status k, then reads the bus: the answers to status k-1, which
+had the whole period to come. So a command answering status k reaches the drives at step
+k+1 (one step of actuation delay, as on a real bus). Start: status 0 is published (again
+every 20 ms) until a controller answers it; the step at t_0 holds. End: at the duration or
+on a ``stop`` command; the last status has ``FAULT_STOPPING``. The status k goes out before
+the bus is read, so its fault bits are the gate's before this cycle's answers; the loggers
+sample after (``StationRun.log``).
 """
 
 import dataclasses
@@ -135,7 +137,7 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
     builder.Connect(sender.status_message_output, publisher.get_input_port())
     loggers = add_station_loggers(builder, scenario, station,
                                   leg_forces=gate.leg_force_command_output,
-                                  extra={"link_status": gate.link_status_output})
+                                  extra={"link_status": gate.link_status_output}, forced=True)
     diagram = builder.Build()
     diagram.set_name(f"hardware_station_{scenario.name}")
     receiver = DiagramBuilder()
@@ -167,6 +169,8 @@ class StationRun:
         self._command = hardware.diagram.GetInputPort("command_message").FixValue(
             self.context, Received())
         self._received = Received()
+        self._loggers = [(logger, logger.GetMyContextFromRoot(self.context))
+                         for logger in hardware.loggers.values()]
         self._answered = False
         self._commands = 0
         self._refused: dict[str, int] = {}
@@ -206,6 +210,7 @@ class StationRun:
         controller answered."""
         self._receiver.Initialize()
         self.simulator.Initialize()
+        self.log()  # t_0: no command yet, the step at t_0 holds
         if wait is None:
             return self._answered
         deadline = time.monotonic() + wait
@@ -232,14 +237,21 @@ class StationRun:
             self._received = received
             self._command.GetMutableData().set_value(received)
 
-    def cycle(self, k: int, steps: int) -> bool:
-        """Cycle ``k`` of ``steps``: reads the bus (not at 0: the step at t_0 holds), then
-        advances to t_k + h/2 (publishing status k, stepping with the newest answer), or to
-        t_k at the last. False once the run has ended."""
-        h = self.hardware.scenario.time_step
-        if k > 0:
-            self.read_bus()
-        return self.advance_to((k + 0.5) * h if k < steps else k * h)
+    def cycle(self, k: int) -> bool:
+        """Cycle ``k`` (from 1): steps from t_(k-1) to t_k with the command read at the end of
+        the cycle before, publishes status k, then reads the bus (the answers to status k-1,
+        which had the whole period). False once the run has ended."""
+        if not self.advance_to(k * self.hardware.scenario.time_step):
+            return False
+        self.read_bus()
+        self.log()
+        return True
+
+    def log(self):
+        """Samples the loggers (after the bus is read: a sample at t_k shows the command the
+        step from t_k applies, and the gate's decision with it)."""
+        for logger, context in self._loggers:
+            logger.ForcedPublish(context)
 
     def advance_to(self, t: float) -> bool:
         """Steps to ``t``; False once the run has ended (diverged or stopped)."""
@@ -262,13 +274,11 @@ class StationRun:
     def run_realtime(self, duration: float, *, busy_wait: bool = False,
                      on_step: Callable[["StationRun"], bool] | None = None):
         """Runs to ``duration`` paced at real time, ending early on a stop command or a
-        divergence. Each cycle starts at wall time t_k and advances from t_k - h/2 to
-        t_k + h/2: first the bus is read (the answers to status k-1 reach the subscriber),
-        then status k is published, then the step at t_k applies the newest answer. So the
-        controller has the whole period to answer, and a slow step delays the next status, not
-        the answer's read. A cycle starts at least ``ANSWER_WINDOW`` periods after the status
-        before it (after a late cycle the station's time slips, a missed cycle, rather than
-        run the next one before its controller could answer). ``busy_wait``: spin through
+        divergence: cycle k (``cycle``) starts at wall time t_(k-1), steps to t_k, publishes
+        status k and reads the answers to status k-1 (which had the whole period). A cycle
+        starts at least ``ANSWER_WINDOW`` periods after the status before it (after a late
+        cycle the station's time slips, a missed cycle, rather than run the next one before
+        its controller could answer). ``busy_wait``: spin through
         the wait instead of sleeping (a CPU of its own: waking from sleep costs ~200 us here;
         see scripts/realtime_benchmark.py). ``on_step(run)`` after each cycle (outside
         Drake's per-step events, which the station's message steps multiply): False ends the
@@ -277,12 +287,9 @@ class StationRun:
         clock = self.hardware.clock or RealtimeClock()
         clock.start()
         sleep, now = time.sleep, time.perf_counter
-        steps = int(round(duration / h))
-        if not self.cycle(0, steps):  # the step at t_0 (status 0 is out already)
-            return
-        published = now()
-        for k in range(1, steps + 1):
-            deadline = clock.wall_of(k, h)
+        published = -np.inf
+        for k in range(1, int(round(duration / h)) + 1):
+            deadline = clock.wall_of(k - 1, h)
             earliest = published + ANSWER_WINDOW * h
             if deadline < earliest:  # a late cycle (the OS, a slow step): the station's time
                 clock.slip(earliest - deadline)  # slips rather than outrun its controller
@@ -293,9 +300,9 @@ class StationRun:
                     sleep(left)
                 left = deadline - now()
             self._count()
-            published = now()
-            if not self.cycle(k, steps):
+            if not self.cycle(k):
                 break
+            published = now()
             if on_step is not None and not on_step(self):
                 break
 

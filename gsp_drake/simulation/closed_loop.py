@@ -21,7 +21,13 @@ from pydrake.common import RandomGenerator
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.framework import (
+    Context,
+    Diagram,
+    DiagramBuilder,
+    OutputPort,
+    TriggerType,
+)
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from gsp_drake.control.base import LegController
@@ -395,11 +401,13 @@ def _add_loggers(builder, scenario, station, stack):
 
 
 def add_station_loggers(builder: DiagramBuilder, scenario: ScenarioConfig, station: Station, *,
-                        leg_forces: OutputPort, extra: dict | None = None
-                        ) -> dict[str, VectorLogSink]:
+                        leg_forces: OutputPort, extra: dict | None = None,
+                        forced: bool = False) -> dict[str, VectorLogSink]:
     """A logger per signal of the station that ``collect_signals`` and the run's metrics
     read (``leg_forces``: the port of the commanded forces), plus ``extra`` (name: port), each
-    sampled every step."""
+    sampled every step; ``forced``: sampled when its ``ForcedPublish`` is called instead (a
+    station over LCM samples after it has read the bus, so that a sample shows what its next
+    step applies)."""
     logged = {
         "plant_state": station.port("plant_state"),
         "leg_forces": leg_forces,
@@ -414,6 +422,9 @@ def add_station_loggers(builder: DiagramBuilder, scenario: ScenarioConfig, stati
         logged["status"] = station.port("status")
     logged.update(extra or {})
     h = scenario.time_step
+    if forced:
+        return {key: LogVectorOutput(port, builder, publish_triggers={TriggerType.kForced})
+                for key, port in logged.items()}
     return {key: LogVectorOutput(port, builder, publish_period=h)
             for key, port in logged.items()}
 

@@ -384,7 +384,7 @@ class RealtimeClock:
         """Missed cycles so far, counting ``cycle`` (at station time ``t``) once."""
         if self._start is not None and cycle > self._last_cycle:
             self._last_cycle = cycle
-            if self._now() - self._start - self.slipped_s > t + 0.5 * period:
+            if self._now() - self._start - self.slipped_s > t:
                 self._missed += 1
         return self._missed
 
