@@ -44,7 +44,7 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "README.proposed.md", ".gitignore", "auto_examples/*.ipynb",
+exclude_patterns = ["_build", ".gitignore", "auto_examples/*.ipynb",
                     "auto_examples/*.py", "auto_examples/*.zip", "auto_examples/*.json"]
 
 # ------------------------------------------------------------------------ HTML: the theme

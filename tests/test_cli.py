@@ -70,7 +70,7 @@ def model_scenario(name):
     return (scenario_dir() / f"{name}.yaml").read_text()
 
 
-BAD_INPUTS = [  # the README's "bad input tried -> what the user sees" table
+BAD_INPUTS = [  # docs/bad-input.md: "bad input tried -> what the user sees"
     ("name: [unclosed\n", [], "malformed scenario file .*: expected ',' or ']'"),
     ("duration: 1e9\n", [], r"duration = 1000000000.0: 1e\+12 steps .* would log [0-9.]+ PiB"),
     ("time_step: 0.5\n", [], r"time_step = 0.5: must be in \(0, 0.01\]"),

@@ -74,9 +74,9 @@ def _commands(line):
 
 def shown_commands():
     """(where, command) of every ``gsp-drake`` command line the docs show in a code block,
-    the proposed README and the gallery's examples included."""
+    the README and the gallery's examples included."""
     shown = []
-    for path in sorted(DOCS.rglob("*.md")):
+    for path in [ROOT / "README.md", *sorted(DOCS.rglob("*.md"))]:
         if "_build" in path.parts:
             continue
         for line in _fenced_lines(path.read_text()):

@@ -8,7 +8,7 @@ from pathlib import Path
 import gsp_drake
 
 PACKAGE = Path(gsp_drake.__file__).resolve().parent
-# Bottom to top; the README's "Layout" section states the same rule.
+# Bottom to top; docs/concepts.md ("The layers") states the same rule.
 LAYERS = ["lcmtypes", "errors", "files", "resources", "jacobian", "geometry", "kinematics", "model",
           "control", "simulation", "study", "hardware", "cli"]
 

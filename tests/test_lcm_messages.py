@@ -45,8 +45,9 @@ def test_committed_types_are_lcm_gen_output(tmp_path):
     committed = sorted(TYPES.glob("*.py"))
     assert [g.name for g in generated] == [c.name for c in committed]
     for new, old in zip(generated, committed):
-        assert _without_version(new.read_text()) == _without_version(old.read_text()), \
-            f"{old.name} differs from lcm-gen's output: regenerate it (README: messages)"
+        assert _without_version(new.read_text()) == _without_version(old.read_text()), (
+            f"{old.name} differs from lcm-gen's output: regenerate it (docs/guides/lcm.md, "
+            "the messages)")
 
 
 def test_status_fields_and_fault_bits():

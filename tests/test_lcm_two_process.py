@@ -145,7 +145,7 @@ def test_killed_controller_station_holds_then_a_new_controller_resumes(netns, tm
     p = signals["true_position"]
     drift = np.linalg.norm(p[hold:resumed] - p[hold], axis=1)
     # Held where it was when the hold began: within 1 mm at most speeds, up to 1.25 mm at
-    # Case 2's fastest (scripts/hold_study.py; the README says where the 1 mm is not met).
+    # Case 2's fastest (scripts/hold_study.py; docs/guides/lcm.md says where the 1 mm is not met).
     assert drift.max() < 1.5e-3, drift.max()
     assert drift[-1] < 0.6e-3, drift[-1]
     # The new controller's commands answer newer statuses: the station runs on them (a
