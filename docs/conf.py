@@ -99,11 +99,7 @@ PUBLIC_PACKAGES = ("gsp_drake", "gsp_drake.kinematics", "gsp_drake.model", "gsp_
 gsp_public_api = {name: list(importlib.import_module(name).__all__) for name in PUBLIC_PACKAGES}
 # Not checked, with the reason: gsp_drake/simulation/scenarios.py is being edited in another
 # change (its docstrings get their Args/Returns there).
-gsp_public_api_exempt = (
-    "gsp_drake.simulation.scenarios.load_scenario",
-    "gsp_drake.simulation.scenarios.scenario_names",
-    "gsp_drake.simulation.scenarios.ScenarioConfig",
-)
+gsp_public_api_exempt = ()
 
 # ------------------------------------------------------------------------ intersphinx, offline
 # Inventories found on this machine only (Debian's python-*-doc packages, or a folder named by

@@ -49,7 +49,7 @@ def fk_quadratic_forms(geometry: GspGeometry) -> np.ndarray:
     return Q
 
 
-def validate_leg_lengths(geometry: GspGeometry, leg_lengths: np.ndarray,
+def validate_leg_lengths(geometry: GspGeometry, leg_lengths: np.ndarray, *,
                          offsets: np.ndarray | None = None) -> np.ndarray:
     """Leg lengths checked for a solve.
 
@@ -280,7 +280,7 @@ class ForwardKinematics:
         Raises:
             ValueError: bad leg lengths (see ``validate_leg_lengths``).
         """
-        r = validate_leg_lengths(self.geometry, leg_lengths, self.lm.offsets)
+        r = validate_leg_lengths(self.geometry, leg_lengths, offsets=self.lm.offsets)
         return self.initializer.guess(self.lm.true_lengths(r))
 
     def solve(self, leg_lengths: np.ndarray, initial_guess: np.ndarray | None = None
@@ -299,7 +299,7 @@ class ForwardKinematics:
         Raises:
             ValueError: bad leg lengths or a guess of the wrong shape or not finite.
         """
-        r = validate_leg_lengths(self.geometry, leg_lengths, self.lm.offsets)
+        r = validate_leg_lengths(self.geometry, leg_lengths, offsets=self.lm.offsets)
         single = r.ndim == 1
         if initial_guess is None:
             rho0 = self.initializer.guess(self.lm.true_lengths(r))

@@ -464,7 +464,7 @@ class Run:
     failure: DivergenceError | None = None
 
 
-def simulate(loop: ClosedLoop, context: Context | None = None,
+def simulate(loop: ClosedLoop, context: Context | None = None, *,
              realtime_rate: float | None = None) -> Run:
     """Runs the loop's scenario with Drake's Simulator (its ``simulator_config``) from
     ``context`` (default ``loop.default_context()``: home pose at rest, the scenario's values,

@@ -21,6 +21,9 @@ from gsp_drake.kinematics.trajectories import TrajectoryConfig
 from gsp_drake.resources import scenario_dir
 from gsp_drake.simulation.drives import DriveConfig
 
+if typing.TYPE_CHECKING:
+    from gsp_drake.geometry import GspGeometry
+
 
 @dataclasses.dataclass
 class DisturbanceConfig:
@@ -156,6 +159,29 @@ def _bytes(n):
 
 @dataclasses.dataclass(eq=False)
 class ScenarioConfig:
+    """Everything that defines a run, one dataclass overlaid from YAML (Drake's
+    ``Scenario`` pattern, ``yaml_load_typed(defaults=)``).
+
+    Attributes:
+        description: A line for people.
+        duration: Seconds of simulated time, a whole number of steps.
+        time_step: The loop's period and the discrete plant's step (s).
+        fk_mode: The FK estimator's start: "warm" (the last pose) or "svr" (the learned guess).
+        trajectory: The desired pose as sums of terms per axis (``TrajectoryConfig``).
+        disturbance: The external wrench on the platform (``DisturbanceConfig``).
+        uncertainty: How the simulated plant differs from the model (``UncertaintyConfig``).
+        faults: Sensor and actuator faults (``FaultsConfig``).
+        geometry: The platform: None (Table 1), a shipped name, a YAML path or its fields.
+        controller: The controller (``ControllerConfig``), or None.
+        plant_config: Drake's ``MultibodyPlantConfig`` (SAP, the loop's step).
+        simulator_config: Drake's ``SimulatorConfig``.
+        random_seed: Seeds every random source of the run.
+        drives: The legs' drives (``DriveConfig``).
+        lcm_url: The LCM bus of ``hardware-sim`` and ``control``.
+        hardware: The station-controller link's limits and hold (``HardwareLinkConfig``).
+        name: The scenario's name (its file's stem).
+    """
+
     description: str = ""
     duration: float = 2.0
     time_step: float = 1e-3
@@ -184,8 +210,12 @@ class ScenarioConfig:
     hardware: HardwareLinkConfig = dataclasses.field(default_factory=HardwareLinkConfig)
     name: str = ""
 
-    def validate(self):
-        """Raises ValueError naming the field and its value for anything a run cannot use."""
+    def validate(self) -> "ScenarioConfig":
+        """Raises ValueError naming the field and its value for anything a run cannot use.
+
+        Returns:
+            This scenario (checked).
+        """
         def bad(field, value, why):
             raise ValueError(f"scenario {self.name}: {field} = {value!r}: {why}")
 
@@ -280,8 +310,12 @@ class ScenarioConfig:
             return NotImplemented
         return scenario_data(self) == scenario_data(other)
 
-    def load_geometry(self):
-        """The scenario's platform as a ``GspGeometry`` (ValueError naming the field)."""
+    def load_geometry(self) -> "GspGeometry":
+        """The scenario's platform (ValueError naming the field).
+
+        Returns:
+            The ``GspGeometry`` of its ``geometry`` field (Table 1 for None).
+        """
         from gsp_drake.geometry import GspGeometry
         from gsp_drake.resources import model_file
 
@@ -296,8 +330,15 @@ class ScenarioConfig:
         except ValueError as error:
             raise ValueError(f"scenario {self.name}: geometry: {error}") from None
 
-    def with_overrides(self, **changes):
-        """A copy with top-level fields replaced (validated)."""
+    def with_overrides(self, **changes: typing.Any) -> "ScenarioConfig":
+        """A copy with top-level fields replaced.
+
+        Args:
+            **changes: Top-level fields and their new values.
+
+        Returns:
+            The new scenario, validated.
+        """
         return dataclasses.replace(copy.deepcopy(self), **changes).validate()
 
 
@@ -413,7 +454,12 @@ def _type_problems(raw, schema, prefix=""):
     return None
 
 
-def scenario_names():
+def scenario_names() -> list[str]:
+    """The shipped scenarios' names.
+
+    Returns:
+        The stems of ``gsp_drake/simulation/scenarios/*.yaml``, sorted.
+    """
     return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
 
 
@@ -485,12 +531,20 @@ def _overlay(config, raw, where, folder):
     return config
 
 
-def load_scenario(name_or_path, *, overlay: str | None = None, _chain=()):
+def load_scenario(name_or_path: str | Path, *, overlay: str | None = None,
+                  _chain: tuple = ()) -> "ScenarioConfig":
     """A scenario by name (gsp_drake/simulation/scenarios/NAME.yaml) or from a YAML path.
 
     A file may start from another (``base: complex_trajectory`` or a path, relative to it) and
-    write only what differs (``yaml_load_typed(..., defaults=)``); ``overlay`` is a YAML
-    mapping written over the result (the CLI's ``--scenario-text``)."""
+    write only what differs (``yaml_load_typed(..., defaults=)``).
+
+    Args:
+        name_or_path: A shipped scenario's name or a scenario YAML file.
+        overlay: A YAML mapping written over the result (the CLI's ``--scenario-text``).
+
+    Returns:
+        The validated ``ScenarioConfig`` (ValueError naming the file and field otherwise).
+    """
     path = _scenario_path(name_or_path, _chain[-1].parent if _chain else None)
     if path.resolve() in [p.resolve() for p in _chain]:
         raise ValueError(f"scenario {path}: its base chain comes back to itself "
