@@ -227,15 +227,21 @@ class StationRun:
             publisher.ForcedPublish(publisher_context)
         return self._answered
 
-    def read_bus(self):
+    def read_bus(self, *, answering_at_most: int | None = None):
         """Delivers what has arrived on the bus to Drake's subscriber (its Diagram's step) and
-        sets the newest message on the station's ``command_message`` input."""
+        sets the newest message on the station's ``command_message`` input; with
+        ``answering_at_most``, not a command answering a later status (it waits for its own
+        cycle's read: one step of delay, whatever the timing)."""
         self._receiver_time += 1e-6  # any later time: a step pumps the bus once or more
         self._receiver.AdvanceTo(self._receiver_time)
         received = self._newest.Eval(self._receiver_context)
-        if received.serial != self._received.serial:
-            self._received = received
-            self._command.GetMutableData().set_value(received)
+        if received.serial == self._received.serial:
+            return
+        if answering_at_most is not None and received.command is not None and \
+                received.command.status_sequence > answering_at_most:
+            return
+        self._received = received
+        self._command.GetMutableData().set_value(received)
 
     def cycle(self, k: int) -> bool:
         """Cycle ``k`` (from 1): steps from t_(k-1) to t_k with the command read at the end of
@@ -275,7 +281,8 @@ class StationRun:
                      on_step: Callable[["StationRun"], bool] | None = None):
         """Runs to ``duration`` paced at real time, ending early on a stop command or a
         divergence: cycle k (``cycle``) starts at wall time t_(k-1), steps to t_k, publishes
-        status k and reads the answers to status k-1 (which had the whole period). A cycle
+        status k and reads the answers to status k-1 (which had the whole period); just before
+        the step, a last read takes an answer to status k-2 that came late. A cycle
         starts at least ``ANSWER_WINDOW`` periods after the status before it (after a late
         cycle the station's time slips, a missed cycle, rather than run the next one before
         its controller could answer). ``busy_wait``: spin through
@@ -299,6 +306,8 @@ class StationRun:
                 if not busy_wait:
                     sleep(left)
                 left = deadline - now()
+            # A last look for a late answer to status k-2 before the step that applies it.
+            self.read_bus(answering_at_most=k - 2)
             self._count()
             if not self.cycle(k):
                 break
@@ -340,7 +349,9 @@ class StationRun:
         """The station's view of its cycles, from the first one with a command: on time when
         it applied the answer to the previous status; late when it applied an older (still
         fresh) command; missed when it held for want of a fresh one (expired). Latency: the
-        applied command's age (station time minus the answered status's)."""
+        applied command's age (station time minus the answered status's). Read from the logs,
+        which sample after a cycle's read: an answer taken by the last look before the next
+        step (``run_realtime``) counts as late here, so the on-time share is a lower bound."""
         link = signals["link_status"]
         applied = link[:, LINK_STATUS.index("applied_sequence")]
         age = link[:, LINK_STATUS.index("command_age_s")]
