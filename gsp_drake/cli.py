@@ -405,7 +405,12 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"gsp-drake: error: {self.prog.split()[-1]}: {message}\n")
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
+    """The ``gsp-drake`` command line: a sub-command each, its ``run`` set to its handler.
+
+    Returns:
+        The parser (``tests/test_docs.py`` parses every command the docs show with it).
+    """
     parser = _Parser(prog="gsp-drake", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     fk = sub.add_parser("fk-benchmark", help="Case 4: the forward-kinematics study")
@@ -492,7 +497,16 @@ def build_parser():
     return parser
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
+    """Runs ``gsp-drake ARGV`` (default: the process's arguments).
+
+    Args:
+        argv: The arguments after ``gsp-drake``.
+
+    Returns:
+        The exit status: 0 done; 1 a run that failed or diverged (one line says why); 2 a
+        refused input (one line names it); 130 / 143 interrupted by Ctrl-C / SIGTERM.
+    """
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # argparse's refusal (status 2) or --help (0)
