@@ -117,15 +117,7 @@ def _simulate(args):
         if args.geometry:
             scenario = scenario.with_overrides(geometry=str(Path(args.geometry).resolve()))
             scenario.load_geometry()  # refused by name now, not when the Diagram is built
-        name = args.controller or (scenario.controller.name if scenario.controller else None)
-        if not name:
-            raise ValueError(f"scenario {scenario.name} names no controller: give "
-                             "--controller or add 'controller: {name: ...}' to it")
-        parameters = dict(scenario.controller.parameters) if scenario.controller and \
-            scenario.controller.name == name else {}
-        if args.parameters:
-            parameters.update(read_parameters_file(args.parameters, name)[1])
-        controller = make_controller(name, **parameters)
+        controller, name = hardware_commands.controller_of(args, scenario)
         out = files.writable_folder(args.out)
         if args.over_lcm and (args.meshcat or args.realtime):
             raise ValueError("--over-lcm steps the station and the controller in lockstep: "

@@ -121,7 +121,8 @@ def prepare(args) -> tuple[ScenarioConfig, str, RealtimeSettings]:
 
 
 def controller_of(args, scenario):
-    """(the controller, its name) from --controller / --parameters or the scenario's."""
+    """(the controller, its name) from --controller / --parameters or the scenario's (for
+    gsp-drake simulate and control: one reading of those options)."""
     name = args.controller or (scenario.controller.name if scenario.controller else None)
     if not name:
         raise ValueError(f"scenario {scenario.name} names no controller: give --controller "
