@@ -24,15 +24,15 @@ def main(argv=None):
     parser.add_argument("--duration", type=float, default=2.0)
     parser.add_argument("--controller", default="finite_time_smc")
     parser.add_argument("--scenario-text", default="{}", metavar="YAML",
-                        help="written over Case 2, e.g. '{hardware: {hold_damping: 800}}'")
+                        help="written over Case 2, e.g. '{hardware: {hold_frequency: 150}}'")
     args = parser.parse_args(argv)
     scenario = load_scenario("complex_trajectory", overlay=args.scenario_text).with_overrides(
         duration=args.duration)
     h = scenario.time_step
     print(f"Case 2, {args.controller}, command_expire {scenario.hardware.command_expire * 1e3:g}"
-          f" ms, hold PID k = {scenario.hardware.hold_stiffness:g} N/m, "
-          f"ki = {scenario.hardware.hold_integral:g} N/(m s), "
-          f"c = {scenario.hardware.hold_damping:g} N s/m\n")
+          f" ms, hold PID w = {scenario.hardware.hold_frequency:g} rad/s, "
+          f"zeta = {scenario.hardware.hold_damping_ratio:g}, "
+          f"w_i = {scenario.hardware.hold_integral:g} 1/s\n")
     print("| silent from (s) | speed then (m/s) | coasted until the hold (mm) | "
           "from the hold's start: max (mm) | at the end (mm) | from the silence: max (mm) |")
     print("|---|---|---|---|---|---|")

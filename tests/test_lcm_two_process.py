@@ -139,10 +139,10 @@ def test_killed_controller_station_holds_then_a_new_controller_resumes(netns, tm
     resumed = hold + np.flatnonzero(applied[hold:] >= 0)[0]
     p = signals["true_position"]
     drift = np.linalg.norm(p[hold:resumed] - p[hold], axis=1)
-    # Held where it was when the hold began: within 1 mm at most speeds, up to 1.25 mm at
-    # Case 2's fastest (scripts/hold_study.py; docs/guides/lcm.md says where the 1 mm is not met).
-    assert drift.max() < 1.5e-3, drift.max()
-    assert drift[-1] < 0.6e-3, drift[-1]
+    # Held within 1 mm of where it was when the hold began (0.1-0.4 mm in Case 2:
+    # scripts/hold_study.py).
+    assert drift.max() < 1e-3, drift.max()
+    assert drift[-1] < 0.5e-3, drift[-1]
     # The new controller's commands answer newer statuses: the station runs on them (a
     # cycle may still hold if a command comes too late on a busy machine: that is timing,
     # tested above).

@@ -16,6 +16,7 @@ from gsp_drake.simulation.lcm_link import (
     LINK_STATUS,
     MODE_HOLD,
     MODE_STOP,
+    CommandGate,
     encode_command,
     with_actuation_delay,
 )
@@ -133,9 +134,11 @@ def test_a_silent_controller_leaves_the_platform_held_where_it_was():
     speed = np.linalg.norm(p[quiet_from] - p[quiet_from - 1]) / H
     assert speed > 0.1  # it was moving when its controller went silent
     # Held where it was when the hold began (before: 5 ms under the last command, by spec).
+    # The bound is 1 mm; the inertia-shaped hold brakes within 0.2 mm here
+    # (scripts/hold_study.py), so a hold that lost its shaping fails this.
     drift = np.linalg.norm(p[held[0]:] - p[held[0]], axis=1)
-    assert drift.max() < 1e-3, drift.max()
-    assert drift[-1] < 0.5e-3
+    assert drift.max() < 0.5e-3, drift.max()
+    assert drift[-1] < 0.3e-3
     coasted = np.linalg.norm(p[held[0]] - p[quiet_from])
     assert coasted < 2.5 * speed * scenario.hardware.command_expire
     assert run.station_timing.missed == len(scenario_steps(scenario)) - held[0]
@@ -186,3 +189,21 @@ def test_simulate_over_lcm_command(tmp_path, capsys):
     assert metrics["link"]["station"]["on_time_share"] == 1.0
     assert main(["simulate", "--scenario", "complex_trajectory", "--controller", "pd",
                  "--over-lcm", "--meshcat", "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.parametrize("hardware, field", [
+    ({"hold_frequency": 0.0}, "hardware.hold_frequency"),
+    ({"hold_frequency": 1e4}, "hardware.hold_frequency"),  # past the sampled loop's reach
+    ({"hold_damping_ratio": -1.0}, "hardware.hold_damping_ratio"),
+    ({"hold_integral": 800.0}, "hardware.hold_integral"),  # >= 2 zeta w: unstable
+])
+def test_bad_hold_gains_are_refused_by_name(hardware, field):
+    with pytest.raises(ValueError, match=field):
+        _scenario(0.1, hardware=hardware)
+
+
+def test_the_hold_needs_a_positive_definite_inertia():
+    bad = np.eye(6)
+    bad[0, 0] = -1.0
+    with pytest.raises(ValueError, match="hold_inertia"):
+        CommandGate(period=H, command_expire=0.005, hold_inertia=bad, hold_frequency=400.0)

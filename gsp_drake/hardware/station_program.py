@@ -38,6 +38,7 @@ from gsp_drake.hardware.bus import Bus
 from gsp_drake.hardware.timing import Timing, timing_from
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.lcmtypes import lcmt_gsp_status
+from gsp_drake.model.dynamics import make_leg_space_model
 from gsp_drake.model.plant import GspPlant
 from gsp_drake.simulation.closed_loop import (
     Run,
@@ -50,6 +51,7 @@ from gsp_drake.simulation.closed_loop import (
 )
 from gsp_drake.simulation.desired_trajectory import DesiredSamples
 from gsp_drake.simulation.disturbance import PlatformDisturbance
+from gsp_drake.simulation.drives import DriveParameters
 from gsp_drake.simulation.lcm_link import (
     COMMAND_CHANNEL,
     LINK_STATUS,
@@ -106,6 +108,17 @@ class HardwareStation:
         return station_context(self.diagram, self.station, self.scenario)
 
 
+def hold_inertia(geometry: GspGeometry, drives: DriveParameters | None) -> np.ndarray:
+    """The leg-space inertia the hold's gains are shaped by: the nominal model's at home
+    (within 15 % of the true one over Case 2), plus the drives' reflected inertia on each
+    leg, as a drive would be tuned at commissioning."""
+    A = make_leg_space_model(geometry).evaluate(
+        geometry.home_position, geometry.home_quaternion, np.zeros(6)).A
+    if drives is not None:
+        A = A + drives.reflected_inertia_kg * np.eye(6)
+    return 0.5 * (A + A.T)
+
+
 def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
                            realtime: bool = False) -> HardwareStation:
     """The station of ``scenario`` talking over ``lcm``; ``realtime``: count the cycles it
@@ -119,8 +132,10 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
     station = add_station(builder, scenario, geometry=geometry, drives=scenario_drives(scenario))
     link = scenario.hardware
     gate = builder.AddNamedSystem("command_gate", CommandGate(
-        period=h, command_expire=link.command_expire, hold_stiffness=link.hold_stiffness,
-        hold_damping=link.hold_damping, hold_integral=link.hold_integral))
+        period=h, command_expire=link.command_expire,
+        hold_inertia=hold_inertia(geometry, scenario_drives(scenario)),
+        hold_frequency=link.hold_frequency, hold_damping_ratio=link.hold_damping_ratio,
+        hold_integral=link.hold_integral))
     builder.ExportInput(gate.command_message_input, "command_message")
     builder.Connect(station.port("leg_lengths"), gate.leg_lengths_input)
     builder.Connect(station.port("leg_velocities"), gate.leg_velocities_input)

@@ -10,8 +10,8 @@ unknown mode is counted and never applied. The gate then applies the newest comm
 not older than the last one applied (by the sequence number of the status it answers), does
 not answer a status not yet sent, is younger than ``command_expire`` and asks to run; in every
 other case the drives hold the platform where it is with their own position loop (a PID on
-each leg's length about the lengths when the hold began), and the status says why in its
-fault bits.
+the leg lengths about the lengths when the hold began, its gains shaped by the platform's
+leg-space inertia), and the status says why in its fault bits.
 """
 
 import dataclasses
@@ -217,14 +217,27 @@ class CommandGate(LeafSystem):
     ``period``; outputs follow the newest message at once (no extra step of delay).
     """
 
-    def __init__(self, *, period: float, command_expire: float, hold_stiffness: float,
-                 hold_damping: float, hold_integral: float = 0.0):
+    def __init__(self, *, period: float, command_expire: float, hold_inertia: np.ndarray,
+                 hold_frequency: float, hold_damping_ratio: float = 1.0,
+                 hold_integral: float = 0.0):
         super().__init__()
         self._period = float(period)
         self._expire = float(command_expire)
-        self._kp = float(hold_stiffness)
-        self._kd = float(hold_damping)
-        self._ki = float(hold_integral)
+        inertia = np.array(hold_inertia, dtype=float)
+        if inertia.shape != (6, 6) or not np.all(np.isfinite(inertia)) or \
+                not np.allclose(inertia, inertia.T) or np.linalg.eigvalsh(inertia).min() <= 0:
+            raise ValueError("hold_inertia must be a symmetric positive definite (6, 6) "
+                             f"matrix, got {np.array2string(inertia, threshold=40)}")
+        for name, value in (("hold_frequency", hold_frequency),
+                            ("hold_damping_ratio", hold_damping_ratio),
+                            ("hold_integral", hold_integral)):
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        omega = float(hold_frequency)
+        # Per mode of the inertia: s^2 + 2 zeta w s + w^2 (plus the integral at w_i).
+        self._K = inertia * omega ** 2  # N/m
+        self._D = inertia * (2.0 * float(hold_damping_ratio) * omega)  # N s/m
+        self._Ki = self._K * float(hold_integral)  # N/(m s)
         self.command_message_input = self.DeclareAbstractInputPort(
             "command_message", AbstractValue.Make(Received()))
         self.leg_lengths_input = self.DeclareVectorInputPort("leg_lengths", 6)
@@ -311,11 +324,12 @@ class CommandGate(LeafSystem):
         return force, status, new
 
     def _calc_force(self, context, output: BasicVector):
-        """The command's forces, or the drives' position loop (PID on each leg's length):
-        stiffness times the error to the lengths latched when the hold began (the lengths now,
-        at its first step), plus the integral of that error times ``hold_integral`` (which
-        finds the platform's static load), minus damping times the velocity. A leg with no
-        reading (NaN) gets no correction."""
+        """The command's forces, or the drives' position loop: a PID on the leg lengths about
+        the lengths latched when the hold began (the lengths now, at its first step), its
+        gains the leg-space inertia A times w^2 (stiffness), 2 zeta w (damping) and w^2 w_i
+        (the integral, which finds the platform's static load), so that every mode of the
+        platform, light or heavy, brakes as s^2 + 2 zeta w s + w^2. A leg with no reading
+        (NaN) gets no correction from it."""
         force, _, new = self._decision.Eval(context)
         if force is not None:
             output.SetFromVector(force)
@@ -324,8 +338,10 @@ class CommandGate(LeafSystem):
         v = self.leg_velocities_input.Eval(context)
         x = context.get_discrete_state(self._state).get_value()
         latched = x[_HOLD_LENGTH] if x[_S["holding"]] else r
-        correction = self._kp * (latched - r) - self._kd * v
-        correction[~np.isfinite(correction)] = 0.0
+        error = latched - r
+        error[~np.isfinite(error)] = 0.0  # a leg with no reading gets no correction
+        v = np.where(np.isfinite(v), v, 0.0)
+        correction = self._K @ error - self._D @ v
         output.SetFromVector(new[_HOLD_FORCE] + correction)
 
     def _calc_link_status(self, context, output: BasicVector):
@@ -342,7 +358,7 @@ class CommandGate(LeafSystem):
             else:
                 error = new[_HOLD_LENGTH] - r
                 error[~np.isfinite(error)] = 0.0
-                new[_HOLD_FORCE] += self._ki * self._period * error
+                new[_HOLD_FORCE] += self._period * (self._Ki @ error)
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
 
     def counts(self, context) -> dict[str, int]:

@@ -125,22 +125,24 @@ class HardwareLinkConfig:
       send ``hold`` and stop (exit 1);
     - ``status_timeout`` (s): no status for this long ends the controller (exit 1), and a
       station waits that long for a controller's first command before it holds and counts;
-    - ``hold_stiffness`` (N/m), ``hold_integral`` (N/(m s)), ``hold_damping`` (N s/m): the
-      drives' own position loop that holds the platform where it was, a PID on each leg's
-      length about the lengths latched when the hold began (the integral from zero finds the
-      static load). The defaults are a stiff, well damped loop for Table 1's 1.5 kg platform
-      at 1 kHz (per leg ~0.35 kg: k h^2 / m ~ 0.3, c h / m ~ 1.7, inside the sampled loop's
-      stability region; 3e5 and 800 ring): measured in Case 2 (``tests/test_over_lcm.py``),
-      a platform moving at 0.13 m/s stays within 0.73 mm of where the hold began.
+    - ``hold_frequency`` (rad/s), ``hold_damping_ratio``, ``hold_integral`` (1/s): the
+      drives' own position loop that holds the platform where the hold began, a PID on the
+      leg lengths about the lengths latched then. Its gains are the platform's leg-space
+      inertia A at home (the nominal model's, plus the drives' reflected inertia) times
+      w^2, 2 zeta w and w^2 w_i, so each mode brakes alike: Table 1's modes span 0.29 to
+      2.2 kg, and a gain per leg either rings on the light ones or is slow on the heavy
+      ones. The integral from zero finds the static load. Measured in Case 2
+      (``scripts/hold_study.py``), the platform stays within 0.3 mm of where the hold
+      began (0.4 mm with electric drives, whose reflected inertia the gains include).
     """
 
     command_expire: float = 0.005
     status_expire: float = 0.005
     status_fault_limit: int = 20
     status_timeout: float = 1.0
-    hold_stiffness: float = 1.0e5
-    hold_integral: float = 1.0e6
-    hold_damping: float = 600.0
+    hold_frequency: float = 400.0
+    hold_damping_ratio: float = 1.0
+    hold_integral: float = 50.0
 
 
 def _plant_config():
@@ -295,9 +297,13 @@ class ScenarioConfig:
                 not isinstance(link.status_fault_limit, int) or link.status_fault_limit < 1:
             bad("hardware.status_fault_limit", link.status_fault_limit,
                 "must be a positive integer")
-        number("hardware.hold_stiffness", link.hold_stiffness, 0.0, 1e9)
-        number("hardware.hold_damping", link.hold_damping, 0.0, 1e9)
-        number("hardware.hold_integral", link.hold_integral, 0.0, 1e12)
+        number("hardware.hold_frequency", link.hold_frequency, 0.0, 0.5 / self.time_step,
+               low_open=True)
+        number("hardware.hold_damping_ratio", link.hold_damping_ratio, 0.0, 10.0)
+        number("hardware.hold_integral", link.hold_integral, 0.0)
+        if link.hold_integral >= 2.0 * link.hold_damping_ratio * link.hold_frequency > 0:
+            bad("hardware.hold_integral", link.hold_integral, "must be below 2 "
+                "hold_damping_ratio hold_frequency, or the hold loop is unstable")
         if self.controller is not None and not isinstance(self.controller, ControllerConfig):
             bad("controller", self.controller, "must be {name: ..., parameters: {...}}")
         if self.geometry is not None and not isinstance(self.geometry, (str, dict)):
