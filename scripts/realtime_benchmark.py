@@ -11,7 +11,8 @@ answered within the period, and the station's side (the share of cycles that app
 answer to the status before, and the cycles it ran late), medians over ``--repeats`` runs.
 Then, for the proposed controller, what each real-time setting changes, one at a time over a
 baseline measured in the same run: CPU pinning (os.sched_setaffinity), gc.freeze() and
-gc.disable() in the loop, busy-waiting instead of sleeping, and SCHED_FIFO (where permitted).
+gc.disable() in the loop, busy-waiting instead of sleeping (the controller alone, then both
+programs), and SCHED_FIFO (where permitted).
 Writes ``--out``/realtime_benchmark.json and prints a markdown table.
 """
 
@@ -33,13 +34,17 @@ VARIANTS = {  # name: (station arguments, controller arguments)
     "baseline (no pinning, sleep, gc on)": (["--gc", "on"], ["--gc", "on"]),
     "+ gc frozen": ([], []),
     "+ gc frozen, pinned": (["--cpu", "0"], ["--cpu", "1"]),
-    "+ gc frozen, pinned, busy-wait": (["--cpu", "0", "--busy-wait"],
-                                       ["--cpu", "1", "--busy-wait"]),
-    "+ gc frozen, pinned, busy-wait, SCHED_FIFO 50": (
+    "+ gc frozen, pinned, controller busy-waits": (["--cpu", "0"],
+                                                   ["--cpu", "1", "--busy-wait"]),
+    "+ gc frozen, pinned, controller busy-waits, station SCHED_FIFO 50": (
+        ["--cpu", "0", "--rt-priority", "50"], ["--cpu", "1", "--busy-wait"]),
+    "+ gc frozen, pinned, both busy-wait": (["--cpu", "0", "--busy-wait"],
+                                            ["--cpu", "1", "--busy-wait"]),
+    "+ gc frozen, pinned, both busy-wait, SCHED_FIFO 50": (
         ["--cpu", "0", "--busy-wait", "--rt-priority", "50"],
         ["--cpu", "1", "--busy-wait", "--rt-priority", "50"]),
 }
-BEST = "+ gc frozen, pinned, busy-wait"
+BEST = "+ gc frozen, pinned, controller busy-waits"
 
 
 def _netns():

@@ -58,21 +58,28 @@ def _wait_for(path, text, timeout):
     raise AssertionError(f"{path} never said {text!r}:\n{path.read_text()}")
 
 
-def _pinned(cpu):
-    return ["--cpu", str(cpu), "--busy-wait"] if len(os.sched_getaffinity(0)) > 1 else []
+def _pinned(cpu, *, busy_wait):
+    """Pinned to ``cpu`` where there are two; the controller busy-waits for its statuses,
+    the station sleeps between cycles, which leaves a CPU's idle time to the kernel and the
+    rest of the machine (two spinning processes on two CPUs leave it none:
+    scripts/realtime_benchmark.py measures both)."""
+    if len(os.sched_getaffinity(0)) < 2:
+        return []
+    return ["--cpu", str(cpu), *(["--busy-wait"] if busy_wait else [])]
 
 
 def _pair(netns, folder, duration):
-    """One run of both programs (pinned, busy-waiting where there are two CPUs); (the
+    """One run of both programs (pinned where there are two CPUs: ``_pinned``); (the
     controller's timing, the station's metrics, its timing)."""
     common = ["--scenario", "complex_trajectory", "--duration", str(duration)]
     folder.mkdir()
     with open(folder / "station.log", "w") as station_log, \
             open(folder / "control.log", "w") as control_log:
         station = _start(netns, "hardware-sim", *common, "--out", str(folder / "station"),
-                         *_pinned(0), log=station_log)
+                         *_pinned(0, busy_wait=False), log=station_log)
         controller = _start(netns, "control", *common, "--controller", "finite_time_smc",
-                            "--out", str(folder / "control"), *_pinned(1), log=control_log)
+                            "--out", str(folder / "control"), *_pinned(1, busy_wait=True),
+                            log=control_log)
         assert controller.wait(timeout=120) == 0, (folder / "control.log").read_text()
         assert station.wait(timeout=60) == 0, (folder / "station.log").read_text()
     read = lambda name: json.loads((folder / name).read_text())  # noqa: E731
@@ -88,21 +95,26 @@ def test_two_processes_at_1_khz_track_as_the_in_process_run(netns, tmp_path):
     reference, _ = cases.run_metrics(simulate(build_closed_loop(
         scenario, make_controller("finite_time_smc"),
         prebuild=with_actuation_delay(scenario.time_step))))
-    timing, metrics, station_timing = _pair(netns, tmp_path / "run", duration)
-    assert timing["cycles"] == round(duration * 1000) + 1
-    assert metrics["status"] == "ok"
-    assert set(station_timing) >= {"latency_p50_s", "latency_p99_s", "latency_max_s",
-                                   "cycles", "late", "missed", "on_time_share"}
-    ratio = np.array(metrics["average_tracking_error_m"]) / np.array(
-        reference["average_tracking_error_m"])
-    # The issue asks for >= 99 % answered within the period and tracking within 2x. On this
-    # shared VM that is not reliably met (docs/guides/lcm.md, "Checks": 97.6-99.7 % and
-    # 1.4-2.6x over eleven attempts, most misses in the full suite, when the controller's
-    # process stalls for a few ms). What this test holds it to is what it meets here with
-    # margin: a link that carries the run (>= 95 %, within 4x); the semantics are checked
-    # to the last bit over memq (tests/test_over_lcm.py).
-    assert timing["on_time_share"] >= 0.95, timing
-    assert np.all(ratio < 4.0), ratio
+    # The issue's bounds: >= 99 % of the statuses answered within the period, tracking
+    # within 2x of the in-process run. One 10 s run on this shared VM meets them in most
+    # attempts (docs/guides/lcm.md, "Checks": 99.55-99.87 % and 1.1-1.7x over six runs with
+    # the station sleeping and the controller busy-waiting); a few-ms stall of the
+    # controller's process can still cost one run its tracking, so a second, whole run is
+    # allowed. Each attempt is a real run; both are reported if both miss.
+    attempts = []
+    for attempt in range(2):
+        timing, metrics, station_timing = _pair(netns, tmp_path / f"run{attempt}", duration)
+        assert timing["cycles"] == round(duration * 1000) + 1
+        assert metrics["status"] == "ok"
+        assert set(station_timing) >= {"latency_p50_s", "latency_p99_s", "latency_max_s",
+                                       "cycles", "late", "missed", "on_time_share"}
+        ratio = np.array(metrics["average_tracking_error_m"]) / np.array(
+            reference["average_tracking_error_m"])
+        attempts.append((timing["on_time_share"], ratio.max().round(2)))
+        if timing["on_time_share"] >= 0.99 and np.all(ratio < 2.0):
+            return
+    raise AssertionError(f"(share answered within the period, worst tracking ratio) per "
+                         f"attempt: {attempts}; the issue asks >= 0.99 and < 2")
 
 
 def test_killed_controller_station_holds_then_a_new_controller_resumes(netns, tmp_path):
