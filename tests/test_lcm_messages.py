@@ -1,15 +1,18 @@
 """The LCM messages: the committed Python types are lcm-gen's output of the committed .lcm
 files, and what the station and the controller refuse of them."""
 
+import os
 import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gsp_drake import lcmtypes
+from gsp_drake.hardware.realtime import RealtimeSettings, realtime_settings
 from gsp_drake.lcmtypes import lcmt_gsp_command, lcmt_gsp_status
 from gsp_drake.simulation.lcm_link import (
     FAULT_BITS,
@@ -161,3 +164,30 @@ def test_the_programs_refuse_an_in_process_bus_and_a_negative_wait(tmp_path, cap
     assert main(["hardware-sim", "--scenario", "complex_trajectory", "--out", str(tmp_path),
                  "--wait-for-controller", "-1"]) == 2
     assert "must be a number >= 0" in capsys.readouterr().err
+
+
+def test_realtime_settings_pin_every_thread_and_restore_them():
+    # The LCM library reads its socket in a thread of its own: pinning only the calling
+    # thread left it on the other program's CPU (gsp_drake/hardware/realtime.py).
+    started, stop = threading.Event(), threading.Event()
+
+    def helper():
+        started.set()
+        stop.wait(10)
+
+    thread = threading.Thread(target=helper)
+    thread.start()
+    started.wait(5)
+    before = os.sched_getaffinity(thread.native_id)
+    cpu = min(os.sched_getaffinity(0))
+    try:
+        with realtime_settings(RealtimeSettings(cpu=cpu, gc="on")) as applied:
+            assert applied["cpu"] == cpu
+            assert os.sched_getaffinity(0) == {cpu}
+            assert os.sched_getaffinity(thread.native_id) == {cpu}
+        assert os.sched_getaffinity(thread.native_id) == before
+    finally:
+        stop.set()
+        thread.join()
+    with pytest.raises(ValueError, match="cpu = -1"):
+        RealtimeSettings(cpu=-1)

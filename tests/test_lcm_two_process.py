@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from gsp_drake.control.registry import make_controller
+from gsp_drake.hardware.over_lcm import simulate_over_lcm
 from gsp_drake.lcmtypes import lcmt_gsp_status
-from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
-from gsp_drake.simulation.lcm_link import LINK_STATUS, with_actuation_delay
+from gsp_drake.simulation.lcm_link import LINK_STATUS
 from gsp_drake.simulation.scenarios import load_scenario
 from gsp_drake.study import cases
 
@@ -38,6 +38,11 @@ def netns():
         yield name
     finally:
         subprocess.run(["ip", "netns", "del", name], check=False)
+
+
+# A run whose controller computes a status in more than this many times the in-process
+# baseline ran on a starved machine (quiet: 1.2-1.3x; a starved host: 3x and more).
+STARVED = 2.0
 
 
 def _start(netns, *arguments, log):
@@ -89,20 +94,25 @@ def _pair(netns, folder, duration):
 
 def test_two_processes_at_1_khz_track_as_the_in_process_run(netns, tmp_path):
     duration = 10.0
-    # The in-process run over LCM equals the direct loop with one step of actuation delay
-    # to the last bit (tests/test_over_lcm.py): that is the reference, run directly.
+    # The reference is the in-process run over LCM (memq, lockstep), which equals the direct
+    # loop with one step of actuation delay to the last bit (tests/test_over_lcm.py). Its
+    # controller's compute per status is this machine's baseline, measured in this test.
     scenario = load_scenario("complex_trajectory", overlay=f"{{duration: {duration}}}")
-    reference, _ = cases.run_metrics(simulate(build_closed_loop(
-        scenario, make_controller("finite_time_smc"),
-        prebuild=with_actuation_delay(scenario.time_step))))
-    # The issue's bounds: >= 99 % of the statuses answered within the period, tracking
-    # within 2x of the in-process run. One 10 s run on this shared VM meets them in most
-    # attempts (docs/guides/lcm.md, "Checks": 99.55-99.87 % and 1.1-1.7x over six runs with
-    # the station sleeping and the controller busy-waiting); a few-ms stall of the
-    # controller's process can still cost one run its tracking, so a second, whole run is
-    # allowed. Each attempt is a real run; both are reported if both miss.
-    attempts = []
-    for attempt in range(2):
+    in_process = simulate_over_lcm(scenario, make_controller("finite_time_smc"))
+    reference, _ = cases.run_metrics(in_process.run)
+    baseline = in_process.controller_timing.notes["compute_p50_s"]
+    # The issue's bounds: >= 99 % of the statuses answered within the period, tracking within
+    # 2x of the in-process run. On this shared VM a run meets them when the machine is not
+    # starved (docs/guides/lcm.md, "Checks"); when the host is, the controller's own compute
+    # per status runs at several times the baseline and a run can miss them. So: every run is
+    # held to a floor that a working link meets on a starved machine too (>= 90 %, within
+    # 4x); a run whose compute p50 is within STARVED x the baseline is held to the issue's
+    # bounds. Up to three runs (one of them missing the 2x happens about one run in seven
+    # here: the finite-time SMC's error varies by run with the link's timing): it passes at
+    # the first unstarved run that meets them, fails when no unstarved run does, and skips
+    # (saying so) when every run was starved.
+    attempts, misses = [], 0
+    for attempt in range(3):
         timing, metrics, station_timing = _pair(netns, tmp_path / f"run{attempt}", duration)
         assert timing["cycles"] == round(duration * 1000) + 1
         assert metrics["status"] == "ok"
@@ -110,11 +120,23 @@ def test_two_processes_at_1_khz_track_as_the_in_process_run(netns, tmp_path):
                                        "cycles", "late", "missed", "on_time_share"}
         ratio = np.array(metrics["average_tracking_error_m"]) / np.array(
             reference["average_tracking_error_m"])
-        attempts.append((timing["on_time_share"], ratio.max().round(2)))
+        starved = timing["compute_p50_s"] > STARVED * baseline
+        attempts.append({"answered_within_period": round(timing["on_time_share"], 4),
+                         "worst_tracking_ratio": round(float(ratio.max()), 2),
+                         "compute_p50_us": round(timing["compute_p50_s"] * 1e6),
+                         "starved": starved})
+        assert timing["on_time_share"] >= 0.90 and np.all(ratio < 4.0), attempts
+        if starved:
+            continue
         if timing["on_time_share"] >= 0.99 and np.all(ratio < 2.0):
             return
-    raise AssertionError(f"(share answered within the period, worst tracking ratio) per "
-                         f"attempt: {attempts}; the issue asks >= 0.99 and < 2")
+        misses += 1
+    if misses == 0:
+        pytest.skip(f"the machine was starved in every run (controller compute p50 over "
+                    f"{STARVED}x the in-process {baseline * 1e6:.0f} us): the issue's bounds "
+                    f"were not measurable; the floor held: {attempts}")
+    raise AssertionError(f"no unstarved run met the issue's bounds (>= 0.99 answered, < 2x; "
+                         f"baseline compute {baseline * 1e6:.0f} us): {attempts}")
 
 
 def test_killed_controller_station_holds_then_a_new_controller_resumes(netns, tmp_path):

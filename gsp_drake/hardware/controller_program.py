@@ -65,7 +65,8 @@ class ControllerRecord:
     leg_velocities: np.ndarray
     leg_forces: np.ndarray
     desired_leg_lengths: np.ndarray
-    latency_s: np.ndarray
+    latency_s: np.ndarray  # from the status received to its command published
+    compute_s: np.ndarray  # of which the stack's step (decode, step, encode, publish)
     fault_bits: np.ndarray
 
 
@@ -112,7 +113,8 @@ class ControllerNode:
             time=np.zeros(capacity), sequence=np.zeros(capacity, dtype=np.int64),
             leg_lengths=np.zeros((capacity, 6)), leg_velocities=np.zeros((capacity, 6)),
             leg_forces=np.zeros((capacity, 6)), desired_leg_lengths=np.zeros((capacity, 6)),
-            latency_s=np.zeros(capacity), fault_bits=np.zeros(capacity, dtype=np.int64))
+            latency_s=np.zeros(capacity), compute_s=np.zeros(capacity),
+            fault_bits=np.zeros(capacity, dtype=np.int64))
         self.last_sequence = -1
         self._last_command = b""
         self._previous_arrival = 0.0
@@ -153,6 +155,7 @@ class ControllerNode:
     def handle(self, data: bytes, received: float) -> int:
         """Answers the status ``data`` that arrived at ``received`` (``time.perf_counter``);
         1 if it stepped on it, else 0."""
+        start = time.perf_counter()
         self.counts["received"] += 1
         self.last_received = received
         status, why = decode_status(data)
@@ -203,19 +206,19 @@ class ControllerNode:
         command = encode_command(utime=status.utime, status_sequence=k, leg_forces=forces,
                                  mode=MODE_RUN)
         self.lcm.publish(COMMAND_CHANNEL, command)
-        latency = time.perf_counter() - received
+        published = time.perf_counter()
         self._last_command = command
         self.last_sequence = k
-        self._store(t, k, status, forces, latency)
+        self._store(t, k, status, forces, published - received, published - start)
         if faulty:
             self._fault("late or missing statuses")
         else:
             self._faults_in_row = 0
         return 1
 
-    def _store(self, t, k, status, forces, latency):
+    def _store(self, t, k, status, forces, latency, compute):
         r, n = self.record, self._rows
-        r.time[n], r.sequence[n], r.latency_s[n] = t, k, latency
+        r.time[n], r.sequence[n], r.latency_s[n], r.compute_s[n] = t, k, latency, compute
         r.leg_lengths[n] = status.leg_lengths
         r.leg_velocities[n] = status.leg_velocities
         r.leg_forces[n] = forces
@@ -248,10 +251,12 @@ class ControllerNode:
         from the first answered status to the last; missed: statuses never received."""
         rows = self.rows()
         cycles = int(rows.sequence[-1] - rows.sequence[0] + 1) if len(rows.sequence) else 0
+        notes = {f"statuses_{key}": value for key, value in self.counts.items()}
+        if len(rows.compute_s):
+            notes.update(compute_p50_s=float(np.percentile(rows.compute_s, 50)),
+                         compute_p99_s=float(np.percentile(rows.compute_s, 99)))
         return timing_from(rows.latency_s, period=self.period, cycles=cycles,
-                           missed=self.counts["missed"],
-                           notes={f"statuses_{key}": value for key, value in
-                                  self.counts.items()})
+                           missed=self.counts["missed"], notes=notes)
 
     def metrics(self) -> dict:
         """Tracking as the controller saw it (its encoder readings against its desired

@@ -1,12 +1,19 @@
 """What a real-time loop can ask of the operating system: a CPU of its own
 (``os.sched_setaffinity``), a real-time scheduling class (``SCHED_FIFO``, where permitted) and
 no garbage collection pauses inside the loop (``gc.freeze()`` then ``gc.disable()``).
-``scripts/realtime_benchmark.py`` measures what each changes."""
+``scripts/realtime_benchmark.py`` measures what each changes.
+
+Both apply to every thread of the process, not only the calling one: the LCM library reads
+its UDP socket in a thread of its own, which wakes on every packet (2 kHz here). Left free, it
+ran on the other program's CPU and preempted it there (the station's cycle took 2.3 times its
+lockstep time); under SCHED_FIFO it starved behind the spinning main thread. Pinned with its
+process, and one priority above the loop under SCHED_FIFO, it preempts only its own."""
 
 import contextlib
 import dataclasses
 import gc
 import os
+import threading
 
 
 @dataclasses.dataclass
@@ -34,23 +41,42 @@ class RealtimeSettings:
             raise ValueError(f"gc = {self.gc!r}: must be 'freeze' or 'on'")
 
 
+def _threads() -> list[int]:
+    """The IDs of this process's threads (Linux: /proc/self/task)."""
+    try:
+        return [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
 @contextlib.contextmanager
 def realtime_settings(settings: RealtimeSettings):
-    """Applies ``settings`` for the block; yields what was applied (a dict: what the OS refused
-    is said, not raised: a loop runs without it). Restores the previous state after."""
+    """Applies ``settings`` for the block, to every thread of the process (the module's
+    docstring says why); yields what was applied (a dict: what the OS refused is said, not
+    raised: a loop runs without it). Restores the previous state after."""
     applied = {"cpu": None, "priority": None, "gc": settings.gc}
+    me = threading.get_native_id()
+    threads = _threads()
+    before = {}
+    for tid in threads:
+        try:
+            before[tid] = (os.sched_getaffinity(tid), os.sched_getscheduler(tid),
+                           os.sched_getparam(tid))
+        except OSError:  # a thread that ended meanwhile
+            pass
     affinity = os.sched_getaffinity(0)
-    policy = os.sched_getscheduler(0)
-    param = os.sched_getparam(0)
     if settings.cpu is not None:
         if settings.cpu not in affinity:
             raise ValueError(f"cpu = {settings.cpu}: this process may run on CPUs "
                              f"{sorted(affinity)} only")
-        os.sched_setaffinity(0, {settings.cpu})
+        for tid in before:
+            os.sched_setaffinity(tid, {settings.cpu})
         applied["cpu"] = settings.cpu
     if settings.priority is not None:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(settings.priority))
+            for tid in before:  # the helper threads above the loop, so they preempt it
+                priority = settings.priority if tid == me else min(settings.priority + 1, 99)
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
             applied["priority"] = settings.priority
         except PermissionError as error:
             applied["priority"] = f"refused by the OS ({error.strerror})"
@@ -66,7 +92,11 @@ def realtime_settings(settings: RealtimeSettings):
             gc.unfreeze()
             if gc_was_enabled:
                 gc.enable()
-        if settings.priority is not None and isinstance(applied["priority"], int):
-            os.sched_setscheduler(0, policy, param)
-        if settings.cpu is not None:
-            os.sched_setaffinity(0, affinity)
+        for tid, (cpus, policy, param) in before.items():
+            try:
+                if settings.priority is not None:
+                    os.sched_setscheduler(tid, policy, param)
+                if settings.cpu is not None:
+                    os.sched_setaffinity(tid, cpus)
+            except OSError:  # ended meanwhile
+                pass

@@ -72,6 +72,10 @@ HANDSHAKE_PERIOD_S = 0.02
 # its next step, which reads the answer: after a late step its time slips (a missed cycle)
 # instead of running the next step at once, before the controller could answer.
 ANSWER_WINDOW = 0.6
+# Sleeping, the station wakes this long before a cycle is due and spins the rest: waking from
+# sleep costs ~200 us here (scripts/realtime_benchmark.py), and the CPU stays idle for the
+# rest of the wait (two processes spinning on two CPUs leave the kernel none).
+SPIN_BEFORE_DEADLINE = 0.3e-3
 
 
 @dataclasses.dataclass
@@ -188,6 +192,8 @@ class StationRun:
                          for logger in hardware.loggers.values()]
         self._answered = False
         self._commands = 0
+        self._commands_read = 0  # self._commands at the last subscriber step
+        self._held_back = False  # the subscriber holds a command for a later cycle
         self._refused: dict[str, int] = {}
         # A second subscription (Drake's subscriber keeps the newest message only): counts
         # every command, refusals by reason, and tells the start that a controller answered.
@@ -201,6 +207,8 @@ class StationRun:
         self.failure: DivergenceError | None = None
         self.stop_reason = ""
         self.wall_time_s = 0.0
+        self.cycle_s = np.zeros(0)  # the paced cycles' wall times (run_realtime)
+        self.applied_at_step = np.zeros(0)  # the sequence each paced step applied
 
     def _on_command(self, data):
         self._commands += 1
@@ -246,14 +254,24 @@ class StationRun:
         """Delivers what has arrived on the bus to Drake's subscriber (its Diagram's step) and
         sets the newest message on the station's ``command_message`` input; with
         ``answering_at_most``, not a command answering a later status (it waits for its own
-        cycle's read: one step of delay, whatever the timing)."""
+        cycle's read: one step of delay, whatever the timing). Over UDP, the counting bus
+        (``count_bus``, on the same group) is read first: when it saw no command since the
+        last read and none is held back, the subscriber's step is skipped (it would find
+        nothing: a packet reaches both sockets in one send), which saves ~60 us a cycle."""
+        if self._count_bus is not None:
+            self._count_bus.handle(0)
+            if self._commands == self._commands_read and not self._held_back:
+                return
+            self._commands_read = self._commands
         self._receiver_time += 1e-6  # any later time: a step pumps the bus once or more
         self._receiver.AdvanceTo(self._receiver_time)
         received = self._newest.Eval(self._receiver_context)
+        self._held_back = False
         if received.serial == self._received.serial:
             return
         if answering_at_most is not None and received.command is not None and \
                 received.command.status_sequence > answering_at_most:
+            self._held_back = True
             return
         self._received = received
         self._command.GetMutableData().set_value(received)
@@ -300,33 +318,45 @@ class StationRun:
         the step, a last read takes an answer to status k-2 that came late. A cycle
         starts at least ``ANSWER_WINDOW`` periods after the status before it (after a late
         cycle the station's time slips, a missed cycle, rather than run the next one before
-        its controller could answer). ``busy_wait``: spin through
-        the wait instead of sleeping (a CPU of its own: waking from sleep costs ~200 us here;
-        see scripts/realtime_benchmark.py). ``on_step(run)`` after each cycle (outside
-        Drake's per-step events, which the station's message steps multiply): False ends the
-        run."""
+        its controller could answer). It sleeps until
+        ``SPIN_BEFORE_DEADLINE`` before a cycle is due and spins the rest; ``busy_wait``: spin
+        through the whole wait (a CPU of its own; see scripts/realtime_benchmark.py).
+        ``on_step(run)`` after each cycle (outside Drake's per-step events, which the
+        station's message steps multiply): False ends the run."""
         h = self.hardware.scenario.time_step
         clock = self.hardware.clock or RealtimeClock()
         clock.start()
         sleep, now = time.sleep, time.perf_counter
         published = -np.inf
-        for k in range(1, int(round(duration / h)) + 1):
+        steps = int(round(duration / h))
+        self.cycle_s = cycle_s = np.full(steps, np.nan)
+        # What each step applies, read as it starts (after the last look): the logs sample
+        # after a cycle's read, before the last look can take a late answer.
+        self.applied_at_step = applied = np.full(steps, np.nan)
+        gate = self.hardware.gate
+        gate_context = gate.GetMyContextFromRoot(self.context)
+        link_status = gate.link_status_output
+        applied_index = LINK_STATUS.index("applied_sequence")
+        for k in range(1, steps + 1):
             deadline = clock.wall_of(k - 1, h)
             earliest = published + ANSWER_WINDOW * h
             if deadline < earliest:  # a late cycle (the OS, a slow step): the station's time
                 clock.slip(earliest - deadline)  # slips rather than outrun its controller
                 deadline = earliest
             left = deadline - now()
-            while left > 0:
-                if not busy_wait:
-                    sleep(left)
-                left = deadline - now()
+            if not busy_wait and left > SPIN_BEFORE_DEADLINE:
+                sleep(left - SPIN_BEFORE_DEADLINE)
+            while now() < deadline:
+                pass
             # A last look for a late answer to status k-2 before the step that applies it.
+            started = now()
             self.read_bus(answering_at_most=k - 2)
             self._count()
+            applied[k - 1] = link_status.Eval(gate_context)[applied_index]
             if not self.cycle(k):
                 break
             published = now()
+            cycle_s[k - 1] = published - started
             if on_step is not None and not on_step(self):
                 break
 
@@ -364,9 +394,10 @@ class StationRun:
         """The station's view of its cycles, from the first one with a command: on time when
         it applied the answer to the previous status; late when it applied an older (still
         fresh) command; missed when it held for want of a fresh one (expired). Latency: the
-        applied command's age (station time minus the answered status's). Read from the logs,
-        which sample after a cycle's read: an answer taken by the last look before the next
-        step (``run_realtime``) counts as late here, so the on-time share is a lower bound."""
+        applied command's age (station time minus the answered status's). Paced
+        (``run_realtime``), read from what each step applied as it started, after the last
+        look (an answer that came after the cycle's read but before the next step is on
+        time); in lockstep, from the logs, which sample after a cycle's read."""
         link = signals["link_status"]
         applied = link[:, LINK_STATUS.index("applied_sequence")]
         age = link[:, LINK_STATUS.index("command_age_s")]
@@ -382,6 +413,25 @@ class StationRun:
                  "station_missed_realtime_cycles":
                      int(clock.missed(-np.inf, -1)) if clock else 0,
                  **counts, "stop_reason": self.stop_reason or "duration reached"}
+        cycle_s = self.cycle_s[np.isfinite(self.cycle_s)]
+        if cycle_s.size:  # the wall time of each paced cycle: last look, step, publish, read
+            notes.update({f"station_cycle_{name}_s": float(value) for name, value in (
+                ("p50", np.percentile(cycle_s, 50)), ("p99", np.percentile(cycle_s, 99)),
+                ("max", cycle_s.max()))})
+        paced = np.isfinite(self.applied_at_step)
+        if paced.any():
+            step = np.flatnonzero(paced) + 1  # cycle j steps from t_(j-1) to t_j
+            sequence = self.applied_at_step[paced]
+            first = np.flatnonzero(sequence >= 0)
+            if not first.size:
+                return timing_from([], period=h, cycles=0, missed=0, late=0, notes=notes)
+            step, sequence = step[first[0]:], sequence[first[0]:]
+            answered = sequence >= 0
+            age = (step - 1 - sequence) * h  # on time: the answer to status j-2, age h
+            late = int(np.count_nonzero(answered & (sequence != step - 2)))
+            return timing_from(age[answered], period=h * (1 + 1e-9), cycles=int(step.size),
+                               missed=int(np.count_nonzero(~answered)), late=late,
+                               notes=notes)
         if not started.size:
             return timing_from([], period=h, cycles=0, missed=0, late=0, notes=notes)
         k = slice(started[0], None)

@@ -438,19 +438,20 @@ class StatusSender(LeafSystem):
             "status_message", lambda: AbstractValue.Make(b""), self._calc)
 
     def _calc(self, context, output):
+        # Python floats throughout (tolist): numpy's per-element scalars cost more here.
         t = context.get_time()
         cycle = int(round(t / self._period))
-        station = self.station_status_input.Eval(context)
+        station = self.station_status_input.Eval(context).tolist()
         bits = int(self.link_status_input.Eval(context)[0])
-        if np.any(station[6:] > 0.5):
+        if max(station[6:]) > 0.5:
             bits |= lcmt_gsp_status.FAULT_CURRENT_LIMITED
-        if np.any(station[:6] > self._gap_limit):
+        if max(station[:6]) > self._gap_limit:
             bits |= lcmt_gsp_status.FAULT_LOOP_GAP
         missed = self._clock.missed(t, cycle, self._period) if self._clock else 0
         output.set_value(_STATUS_FINGERPRINT + _STATUS_LAYOUT.pack(
-            int(round(t * 1e6)), cycle, *self.leg_lengths_input.Eval(context),
-            *self.leg_velocities_input.Eval(context), *self.drive_currents_input.Eval(context),
-            bits, cycle, missed))
+            int(round(t * 1e6)), cycle, *self.leg_lengths_input.Eval(context).tolist(),
+            *self.leg_velocities_input.Eval(context).tolist(),
+            *self.drive_currents_input.Eval(context).tolist(), bits, cycle, missed))
 
 
 def check_lcm_url(url: str, *, allow_network: bool = False) -> str:
