@@ -7,8 +7,9 @@ two processes over UDP multicast at 1 kHz, in a network namespace of this script
 
 For the proposed controller (finite_time_smc) and PD it reports the controller's latency
 from a status received to its command published (p50, p99, max), the share of statuses it
-answered within the period, and the station's side (the share of cycles that applied the
-answer to the status before, and the cycles it ran late), medians over ``--repeats`` runs.
+answered within the period, its compute per status (p50), and the station's side (the share
+of steps that applied the answer to the status before, its cycle's wall time (p50) and the
+cycles it ran late), medians over ``--repeats`` runs.
 Then, for the proposed controller, what each real-time setting changes, one at a time over a
 baseline measured in the same run: CPU pinning (os.sched_setaffinity), gc.freeze() and
 gc.disable() in the loop, busy-waiting instead of sleeping (the controller alone, then both
@@ -91,6 +92,8 @@ def summary(runs):
         "latency_p99_s": median(c["latency_p99_s"] for c, *_ in runs),
         "latency_max_s": median(c["latency_max_s"] for c, *_ in runs),
         "on_time_share": median(c["on_time_share"] for c, *_ in runs),
+        "compute_p50_s": median(c.get("compute_p50_s") for c, *_ in runs),
+        "station_cycle_p50_s": median(s.get("station_cycle_p50_s") for _, s, *_ in runs),
         "station_on_time_share": median(s["on_time_share"] for _, s, *_ in runs),
         "station_late_cycles": median(s["station_missed_realtime_cycles"] for _, s, *_ in runs),
         "tracking_error_m": median(max(m.get("average_tracking_error_m") or [float("nan")])
@@ -148,25 +151,28 @@ def main(argv=None):
     print(f"\n{args.duration:g} s at 1 kHz, two processes over UDP multicast "
           f"({results['cpus']} CPUs), settings '{BEST}', medians of {args.repeats}:\n")
     print("| controller | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
-          "station cycles on the previous answer | station cycles late | goal p99 <= 500 us, "
-          ">= 99.9 % |")
-    print("|---|---|---|---|---|---|---|---|")
+          "compute p50 (us) | station cycles on the previous answer | station cycle p50 (us) "
+          "| station cycles late | goal p99 <= 500 us, >= 99.9 % |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for controller, r in results["controllers"].items():
         met = (r["latency_p99_s"] or 1) <= GOAL_P99_S and r["on_time_share"] >= GOAL_ON_TIME
         print(f"| {controller} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
               f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
-              f"{r['station_on_time_share']:.2%} | {r['station_late_cycles']} | "
+              f"{_us(r['compute_p50_s'])} | {r['station_on_time_share']:.2%} | "
+              f"{_us(r['station_cycle_p50_s'])} | {r['station_late_cycles']} | "
               f"{'met' if met else 'not met'} |")
     if results["variants"]:
         print(f"\nfinite_time_smc, {args.variant_duration:g} s each, one setting added at a "
               "time:\n")
         print("| settings | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
-              "station cycles on the previous answer | station cycles late |")
-        print("|---|---|---|---|---|---|---|")
+              "station cycles on the previous answer | station cycle p50 (us) | "
+              "station cycles late |")
+        print("|---|---|---|---|---|---|---|---|")
         for name, r in results["variants"].items():
             print(f"| {name} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
                   f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
-                  f"{r['station_on_time_share']:.2%} | {r['station_late_cycles']} |")
+                  f"{r['station_on_time_share']:.2%} | {_us(r['station_cycle_p50_s'])} | "
+                  f"{r['station_late_cycles']} |")
     print(f"\nwrote {out / 'realtime_benchmark.json'}")
 
 

@@ -166,9 +166,9 @@ def test_the_programs_refuse_an_in_process_bus_and_a_negative_wait(tmp_path, cap
     assert "must be a number >= 0" in capsys.readouterr().err
 
 
-def test_realtime_settings_pin_every_thread_and_restore_them():
-    # The LCM library reads its socket in a thread of its own: pinning only the calling
-    # thread left it on the other program's CPU (gsp_drake/hardware/realtime.py).
+def test_realtime_settings_pin_the_loop_and_leave_lcm_threads_free():
+    # The LCM library reads its socket in a thread of its own: pinned beside the busy loop
+    # it delivers late (gsp_drake/hardware/realtime.py), so only the calling thread is pinned.
     started, stop = threading.Event(), threading.Event()
 
     def helper():
@@ -178,14 +178,15 @@ def test_realtime_settings_pin_every_thread_and_restore_them():
     thread = threading.Thread(target=helper)
     thread.start()
     started.wait(5)
-    before = os.sched_getaffinity(thread.native_id)
-    cpu = min(os.sched_getaffinity(0))
+    free = os.sched_getaffinity(thread.native_id)
+    mine = os.sched_getaffinity(0)
+    cpu = min(mine)
     try:
         with realtime_settings(RealtimeSettings(cpu=cpu, gc="on")) as applied:
             assert applied["cpu"] == cpu
             assert os.sched_getaffinity(0) == {cpu}
-            assert os.sched_getaffinity(thread.native_id) == {cpu}
-        assert os.sched_getaffinity(thread.native_id) == before
+            assert os.sched_getaffinity(thread.native_id) == free
+        assert os.sched_getaffinity(0) == mine
     finally:
         stop.set()
         thread.join()

@@ -3,11 +3,13 @@
 no garbage collection pauses inside the loop (``gc.freeze()`` then ``gc.disable()``).
 ``scripts/realtime_benchmark.py`` measures what each changes.
 
-Both apply to every thread of the process, not only the calling one: the LCM library reads
-its UDP socket in a thread of its own, which wakes on every packet (2 kHz here). Left free, it
-ran on the other program's CPU and preempted it there (the station's cycle took 2.3 times its
-lockstep time); under SCHED_FIFO it starved behind the spinning main thread. Pinned with its
-process, and one priority above the loop under SCHED_FIFO, it preempts only its own."""
+The LCM library reads its UDP socket in a thread of its own, which wakes on every packet (2 kHz
+here). ``cpu`` pins the calling thread only and leaves those threads free: pinned beside a
+busy loop they wait for it to be preempted, and the station applied fewer answers on time
+(tracking 1.5-2.1x the in-process run's against 1.1-1.6x left free, four runs each).
+``priority`` puts every thread under SCHED_FIFO, the helpers one above the loop: with only
+the loop's thread there, the helpers starved behind the spinning loops on both CPUs
+(statuses stalled for tens of ms)."""
 
 import contextlib
 import dataclasses
@@ -51,17 +53,16 @@ def _threads() -> list[int]:
 
 @contextlib.contextmanager
 def realtime_settings(settings: RealtimeSettings):
-    """Applies ``settings`` for the block, to every thread of the process (the module's
-    docstring says why); yields what was applied (a dict: what the OS refused is said, not
-    raised: a loop runs without it). Restores the previous state after."""
+    """Applies ``settings`` for the block: ``cpu`` to the calling thread, ``priority`` to every
+    thread of the process (the module's docstring says why); yields what was applied (a
+    dict: what the OS refused is said, not raised: a loop runs without it). Restores the
+    previous state after."""
     applied = {"cpu": None, "priority": None, "gc": settings.gc}
     me = threading.get_native_id()
-    threads = _threads()
-    before = {}
-    for tid in threads:
+    schedule = {}
+    for tid in _threads() if settings.priority is not None else []:
         try:
-            before[tid] = (os.sched_getaffinity(tid), os.sched_getscheduler(tid),
-                           os.sched_getparam(tid))
+            schedule[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
         except OSError:  # a thread that ended meanwhile
             pass
     affinity = os.sched_getaffinity(0)
@@ -69,12 +70,11 @@ def realtime_settings(settings: RealtimeSettings):
         if settings.cpu not in affinity:
             raise ValueError(f"cpu = {settings.cpu}: this process may run on CPUs "
                              f"{sorted(affinity)} only")
-        for tid in before:
-            os.sched_setaffinity(tid, {settings.cpu})
+        os.sched_setaffinity(0, {settings.cpu})
         applied["cpu"] = settings.cpu
     if settings.priority is not None:
         try:
-            for tid in before:  # the helper threads above the loop, so they preempt it
+            for tid in schedule:  # the helper threads above the loop, so they preempt it
                 priority = settings.priority if tid == me else min(settings.priority + 1, 99)
                 os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
             applied["priority"] = settings.priority
@@ -92,11 +92,10 @@ def realtime_settings(settings: RealtimeSettings):
             gc.unfreeze()
             if gc_was_enabled:
                 gc.enable()
-        for tid, (cpus, policy, param) in before.items():
+        for tid, (policy, param) in schedule.items():
             try:
-                if settings.priority is not None:
-                    os.sched_setscheduler(tid, policy, param)
-                if settings.cpu is not None:
-                    os.sched_setaffinity(tid, cpus)
+                os.sched_setscheduler(tid, policy, param)
             except OSError:  # ended meanwhile
                 pass
+        if settings.cpu is not None:
+            os.sched_setaffinity(0, affinity)

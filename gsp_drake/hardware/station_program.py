@@ -193,7 +193,8 @@ class StationRun:
         self._answered = False
         self._commands = 0
         self._commands_read = 0  # self._commands at the last subscriber step
-        self._held_back = False  # the subscriber holds a command for a later cycle
+        self._seen_serial = 0  # the subscriber's newest message, last seen
+        self._waiting: list[Received] = []  # messages not yet set on the input, in order
         self._refused: dict[str, int] = {}
         # A second subscription (Drake's subscriber keeps the newest message only): counts
         # every command, refusals by reason, and tells the start that a controller answered.
@@ -253,36 +254,47 @@ class StationRun:
     def read_bus(self, *, answering_at_most: int | None = None):
         """Delivers what has arrived on the bus to Drake's subscriber (its Diagram's step) and
         sets the newest message on the station's ``command_message`` input; with
-        ``answering_at_most``, not a command answering a later status (it waits for its own
-        cycle's read: one step of delay, whatever the timing). Over UDP, the counting bus
-        (``count_bus``, on the same group) is read first: when it saw no command since the
-        last read and none is held back, the subscriber's step is skipped (it would find
+        ``answering_at_most``, not a command answering the status after it, the one just
+        published: that one waits, in arrival order with what came after it, for its own
+        cycle's read (one step of delay, whatever the timing; the subscriber itself keeps
+        only the newest message, so a quick controller's next answer would replace it).
+        Over UDP, the counting bus (``count_bus``, on the same group) is read first: when it
+        saw no command since the last read, the subscriber's step is skipped (it would find
         nothing: a packet reaches both sockets in one send), which saves ~60 us a cycle."""
+        new = True
         if self._count_bus is not None:
             self._count_bus.handle(0)
-            if self._commands == self._commands_read and not self._held_back:
-                return
+            new = self._commands != self._commands_read
             self._commands_read = self._commands
-        self._receiver_time += 1e-6  # any later time: a step pumps the bus once or more
-        self._receiver.AdvanceTo(self._receiver_time)
-        received = self._newest.Eval(self._receiver_context)
-        self._held_back = False
-        if received.serial == self._received.serial:
+        if new:
+            self._receiver_time += 1e-6  # any later time: a step pumps the bus once or more
+            self._receiver.AdvanceTo(self._receiver_time)
+            received = self._newest.Eval(self._receiver_context)
+            if received.serial != self._seen_serial:
+                self._seen_serial = received.serial
+                self._waiting.append(received)
+        chosen = -1
+        for i, received in enumerate(self._waiting):
+            if answering_at_most is not None and received.command is not None and \
+                    received.command.status_sequence == answering_at_most + 1:
+                break  # an answer to a status not yet due: it and what came after wait
+            chosen = i
+        if chosen < 0:
             return
-        if answering_at_most is not None and received.command is not None and \
-                received.command.status_sequence > answering_at_most:
-            self._held_back = True
-            return
+        received = self._waiting[chosen]
+        del self._waiting[:chosen + 1]
         self._received = received
         self._command.GetMutableData().set_value(received)
 
     def cycle(self, k: int) -> bool:
         """Cycle ``k`` (from 1): steps from t_(k-1) to t_k with the command read at the end of
         the cycle before, publishes status k, then reads the bus (the answers to status k-1,
-        which had the whole period). False once the run has ended."""
+        which had the whole period; an answer to status k, from a controller quicker than
+        this read, waits for the next cycle: one step of delay, whatever the timing). False
+        once the run has ended."""
         if not self.advance_to(k * self.hardware.scenario.time_step):
             return False
-        self.read_bus()
+        self.read_bus(answering_at_most=k - 1)
         self.log()
         return True
 
