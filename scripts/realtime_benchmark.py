@@ -4,6 +4,7 @@ two processes over UDP multicast at 1 kHz, in a network namespace of this script
 
     sudo python scripts/realtime_benchmark.py                # 60 s each, then the variants
     sudo python scripts/realtime_benchmark.py --duration 20 --variant-duration 10 --repeats 1
+    sudo python scripts/realtime_benchmark.py --duration 0 --variant-duration 0 --link-runs 9
 
 For the proposed controller (finite_time_smc) and PD it reports the controller's latency
 from a status received to its command published (p50, p99, max), the share of statuses it
@@ -14,7 +15,9 @@ Then, for the proposed controller, what each real-time setting changes, one at a
 baseline measured in the same run: CPU pinning (os.sched_setaffinity), gc.freeze() and
 gc.disable() in the loop, busy-waiting instead of sleeping (the controller alone, then both
 programs), and SCHED_FIFO (where permitted).
-Writes ``--out``/realtime_benchmark.json and prints a markdown table.
+First, the issue's two-process check (``link_check``): ``--link-runs`` runs of 10 s, each
+against the in-process run measured in the same run. Writes
+``--out``/realtime_benchmark.json and prints markdown tables.
 """
 
 import argparse
@@ -81,6 +84,47 @@ def run_pair(netns, controller, duration, station_args, controller_args, folder)
             read(folder / "station" / "station.json"), control_status)
 
 
+LINK_DURATION = 10.0
+
+
+def link_check(netns, runs, scratch):
+    """The issue's two-process check, measured (a timing target, so here and not in a test):
+    ``runs`` runs of LINK_DURATION s of Case 2 with the proposed controller at the tests'
+    settings, each against the in-process run over memq measured in the same run (the
+    direct loop with one step of actuation delay, to the last bit): the share of statuses
+    answered within the period (>= 99 % asked) and the worst leg's tracking error over the
+    in-process run's (< 2x asked), per run and their medians."""
+    import numpy as np
+
+    from gsp_drake.control.registry import make_controller
+    from gsp_drake.hardware.over_lcm import simulate_over_lcm
+    from gsp_drake.simulation.scenarios import load_scenario
+    from gsp_drake.study import cases
+
+    scenario = load_scenario("complex_trajectory", overlay=f"{{duration: {LINK_DURATION}}}")
+    in_process = simulate_over_lcm(scenario, make_controller("finite_time_smc"))
+    reference = np.array(cases.run_metrics(in_process.run)[0]["average_tracking_error_m"])
+    rows = []
+    for _ in range(runs):
+        folder = Path(tempfile.mkdtemp(dir=scratch))
+        timing, _, metrics, _ = run_pair(netns, "finite_time_smc", LINK_DURATION,
+                                         *VARIANTS[BEST], folder)
+        ratio = np.array(metrics["average_tracking_error_m"]) / reference
+        rows.append({"on_time_share": timing["on_time_share"],
+                     "worst_tracking_ratio": float(ratio.max()),
+                     "compute_p50_s": timing["compute_p50_s"]})
+        print(f"link check: {rows[-1]}", flush=True)
+    share = statistics.median(r["on_time_share"] for r in rows)
+    worst = statistics.median(r["worst_tracking_ratio"] for r in rows)
+    return {"duration_s": LINK_DURATION, "runs": rows,
+            "reference_worst_tracking_m": float(reference.max()),
+            "baseline_compute_p50_s": in_process.controller_timing.notes["compute_p50_s"],
+            "median_on_time_share": share, "median_worst_tracking_ratio": worst,
+            "met": share >= 0.99 and worst < 2.0,
+            "runs_meeting_both": sum(r["on_time_share"] >= 0.99 and
+                                     r["worst_tracking_ratio"] < 2.0 for r in rows)}
+
+
 def summary(runs):
     """Medians over repeats of what the table shows."""
     def median(values):
@@ -114,6 +158,8 @@ def main(argv=None):
     parser.add_argument("--variant-duration", type=float, default=20.0,
                         help="seconds of each real-time variant's run (0: skip them)")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--link-runs", type=int, default=5,
+                        help="10 s runs of the issue's two-process check (0: skip it)")
     parser.add_argument("--out", default="realtime_benchmark")
     args = parser.parse_args(argv)
     if os.geteuid() != 0 or shutil.which("ip") is None:
@@ -135,7 +181,9 @@ def main(argv=None):
                                          controller_args, folder))
                 return summary(runs)
 
-            for controller in ("finite_time_smc", "pd"):
+            if args.link_runs > 0:
+                results["link_check"] = link_check(netns, args.link_runs, scratch)
+            for controller in ("finite_time_smc", "pd") if args.duration > 0 else ():
                 results["controllers"][controller] = measure(controller, args.duration,
                                                              *VARIANTS[BEST])
                 print(f"{controller}: {results['controllers'][controller]}", flush=True)
@@ -148,19 +196,37 @@ def main(argv=None):
     finally:
         subprocess.run(["ip", "netns", "del", netns], check=False)
     (out / "realtime_benchmark.json").write_text(json.dumps(results, indent=1) + "\n")
-    print(f"\n{args.duration:g} s at 1 kHz, two processes over UDP multicast "
-          f"({results['cpus']} CPUs), settings '{BEST}', medians of {args.repeats}:\n")
-    print("| controller | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
-          "compute p50 (us) | station cycles on the previous answer | station cycle p50 (us) "
-          "| station cycles late | goal p99 <= 500 us, >= 99.9 % |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for controller, r in results["controllers"].items():
-        met = (r["latency_p99_s"] or 1) <= GOAL_P99_S and r["on_time_share"] >= GOAL_ON_TIME
-        print(f"| {controller} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
-              f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
-              f"{_us(r['compute_p50_s'])} | {r['station_on_time_share']:.2%} | "
-              f"{_us(r['station_cycle_p50_s'])} | {r['station_late_cycles']} | "
-              f"{'met' if met else 'not met'} |")
+    if "link_check" in results:
+        check = results["link_check"]
+        print(f"\nThe issue's two-process check: {LINK_DURATION:g} s of Case 2, the proposed "
+              f"controller, the tests' settings; against the in-process run measured here "
+              f"(tracking {check['reference_worst_tracking_m'] * 1e6:.1f} um, compute p50 "
+              f"{check['baseline_compute_p50_s'] * 1e6:.0f} us):\n")
+        print("| run | answered within the period | worst leg's tracking / in-process | "
+              "controller compute p50 (us) |")
+        print("|---|---|---|---|")
+        for n, run in enumerate(check["runs"], 1):
+            print(f"| {n} | {run['on_time_share']:.2%} | {run['worst_tracking_ratio']:.2f} | "
+                  f"{run['compute_p50_s'] * 1e6:.0f} |")
+        print(f"| median | {check['median_on_time_share']:.2%} | "
+              f"{check['median_worst_tracking_ratio']:.2f} | |")
+        print(f"\nissue's bounds (>= 99 %, < 2x) on the medians: "
+              f"{'met' if check['met'] else 'not met'}; runs meeting both: "
+              f"{check['runs_meeting_both']} of {len(check['runs'])}")
+    if results["controllers"]:
+        print(f"\n{args.duration:g} s at 1 kHz, two processes over UDP multicast "
+              f"({results['cpus']} CPUs), settings '{BEST}', medians of {args.repeats}:\n")
+        print("| controller | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
+              "compute p50 (us) | station cycles on the previous answer | station cycle p50 (us) "
+              "| station cycles late | goal p99 <= 500 us, >= 99.9 % |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        for controller, r in results["controllers"].items():
+            met = (r["latency_p99_s"] or 1) <= GOAL_P99_S and r["on_time_share"] >= GOAL_ON_TIME
+            print(f"| {controller} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
+                  f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
+                  f"{_us(r['compute_p50_s'])} | {r['station_on_time_share']:.2%} | "
+                  f"{_us(r['station_cycle_p50_s'])} | {r['station_late_cycles']} | "
+                  f"{'met' if met else 'not met'} |")
     if results["variants"]:
         print(f"\nfinite_time_smc, {args.variant_duration:g} s each, one setting added at a "
               "time:\n")
