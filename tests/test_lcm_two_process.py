@@ -140,7 +140,12 @@ def test_killed_controller_station_holds_then_a_new_controller_resumes(netns, tm
     applied = link[:, LINK_STATUS.index("applied_sequence")]
     expired = np.flatnonzero(bits & lcmt_gsp_status.FAULT_COMMAND_EXPIRED)
     assert expired.size, "the station never held"
-    hold = expired[0]
+    # The kill's hold is the longest run of expired cycles (a busy host can stall the
+    # controller for a few ms anywhere, and the station holds for those cycles too).
+    starts = np.r_[0, np.flatnonzero(np.diff(expired) > 1) + 1]
+    lengths = np.diff(np.r_[starts, expired.size])
+    hold = expired[starts[np.argmax(lengths)]]
+    assert lengths.max() > 500, lengths.max()  # the 1.5 s until the new controller
     last_fresh = np.flatnonzero(applied[:hold] >= 0)[-1]
     # Within command_expire (5 ms) of the last command it applied, it holds and says so.
     assert hold - last_fresh <= 6
