@@ -192,3 +192,26 @@ def test_realtime_settings_pin_the_loop_and_leave_lcm_threads_free():
         thread.join()
     with pytest.raises(ValueError, match="cpu = -1"):
         RealtimeSettings(cpu=-1)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root (.ci/run has it)")
+def test_realtime_priority_puts_helper_threads_one_above_the_loop_and_restores_them():
+    # Under SCHED_FIFO a spinning loop starves any thread of the normal class on its CPU:
+    # LCM's receive thread must be above it (gsp_drake/hardware/realtime.py).
+    started, stop = threading.Event(), threading.Event()
+    thread = threading.Thread(target=lambda: (started.set(), stop.wait(10)))
+    thread.start()
+    started.wait(5)
+    before = os.sched_getscheduler(thread.native_id)
+    try:
+        with realtime_settings(RealtimeSettings(priority=10, gc="on")) as applied:
+            assert applied["priority"] == 10
+            assert os.sched_getscheduler(0) == os.SCHED_FIFO
+            assert os.sched_getparam(0).sched_priority == 10
+            assert os.sched_getscheduler(thread.native_id) == os.SCHED_FIFO
+            assert os.sched_getparam(thread.native_id).sched_priority == 11
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER
+        assert os.sched_getscheduler(thread.native_id) == before
+    finally:
+        stop.set()
+        thread.join()

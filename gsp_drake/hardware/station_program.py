@@ -187,7 +187,6 @@ class StationRun:
         self._newest = hardware.receiver.GetOutputPort("command_message")
         self._command = hardware.diagram.GetInputPort("command_message").FixValue(
             self.context, Received())
-        self._received = Received()
         self._loggers = [(logger, logger.GetMyContextFromRoot(self.context))
                          for logger in hardware.loggers.values()]
         self._answered = False
@@ -283,7 +282,6 @@ class StationRun:
             return
         received = self._waiting[chosen]
         del self._waiting[:chosen + 1]
-        self._received = received
         self._command.GetMutableData().set_value(received)
 
     def cycle(self, k: int) -> bool:
