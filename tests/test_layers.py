@@ -9,8 +9,8 @@ import gsp_drake
 
 PACKAGE = Path(gsp_drake.__file__).resolve().parent
 # Bottom to top; docs/concepts.md ("The layers") states the same rule.
-LAYERS = ["lcmtypes", "errors", "files", "resources", "jacobian", "geometry", "kinematics", "model",
-          "control", "simulation", "study", "hardware", "cli"]
+LAYERS = ["lcmtypes", "errors", "files", "resources", "small_matrices", "jacobian", "geometry",
+          "kinematics", "model", "control", "simulation", "study", "hardware", "cli"]
 
 
 def _module_name(path):

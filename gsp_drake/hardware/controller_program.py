@@ -42,13 +42,17 @@ from gsp_drake.study.metrics import tracking_metrics
 
 
 class _Settable:
-    """A fixed input's value, set in place (a new FixValue per status costs twice as much)."""
+    """A fixed input's value, set in place: ``GetMutableData`` marks what depends on it out of
+    date, and the values go straight into the vector's memory (a new FixValue per status
+    costs twice as much; a ``set_value`` through the BasicVector, a third more)."""
 
     def __init__(self, fixed):
         self._fixed = fixed
+        self._values = fixed.GetMutableData().get_mutable_value().get_mutable_value()
 
     def set_value(self, values):
-        self._fixed.GetMutableData().get_mutable_value().set_value(np.asarray(values))
+        self._fixed.GetMutableData()
+        self._values[:] = values
 
 
 class LinkLostError(Exception):
@@ -198,9 +202,9 @@ class ControllerNode:
             context.SetTime(t)
             self.simulator.Initialize()
         else:
-            # The stack's own updates of the previous status's time read these legs, as in
-            # the direct loop (where the plant steps first): then on to this status's time.
-            self.simulator.AdvancePendingEvents()
+            # AdvanceTo first runs the events pending at the previous status's time (the
+            # stack's own updates), which read these legs, as in the direct loop (where the
+            # plant steps first); then it moves on to this status's time.
             self.simulator.AdvanceTo(t)
         forces = self._forces.Eval(context)
         command = encode_command(utime=status.utime, status_sequence=k, leg_forces=forces,

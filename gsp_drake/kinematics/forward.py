@@ -257,6 +257,30 @@ class ForwardKinematics:
                                      tolerance=tolerance)
         self.tolerance = float(tolerance)
 
+    def estimate_into(self, r: np.ndarray, rho0: np.ndarray, pose_out: np.ndarray,
+                      status_out: np.ndarray, rho_out: np.ndarray) -> bool:
+        """``LevenbergMarquardt.solve_into`` from ``rho0`` and, when it converged, the
+        condition number at the pose in ``status_out[4]`` and whether it is above
+        ``condition_limit`` in ``status_out[5]`` (``FkEstimator``'s status), in one compiled
+        call: the FK estimator's step.
+
+        Args:
+            r: the six readings (m).
+            rho0: the initial dual quaternion (8,).
+            pose_out: (7,) receives (p, quaternion).
+            status_out: (6,) receives (converged, iterations, residual) and, when converged,
+                (condition number, ill-conditioned) in its places 4 and 5.
+            rho_out: (8,) receives the solution's dual quaternion.
+
+        Returns:
+            Whether it converged (the outputs but ``status_out[:3]`` are left alone if not).
+        """
+        lm = self.lm
+        return lm_kernels.estimate_into(lm.Q, lm.true_lengths(r), rho0, lm.f_tolerance,
+                                        lm.max_iterations, lm.initial_damping, lm.tolerance,
+                                        self._base, self._platform, self.condition_limit,
+                                        pose_out, status_out, rho_out)
+
     def condition_of(self, pose: np.ndarray) -> float:
         """The leg Jacobian's (Frobenius) condition number at a pose.
 

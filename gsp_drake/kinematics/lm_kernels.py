@@ -252,6 +252,21 @@ def leg_jacobian_condition(pose, base, platform):
 
 
 @njit(cache=True)
+def estimate_into(Q, r, rho0, f_tolerance, max_iterations, initial_damping, tolerance,
+                  base, platform, condition_limit, pose_out, status_out, rho_out):
+    """``solve_into`` and, when it converged, the leg Jacobian's condition number at the pose
+    in status_out[4] and 1.0 in status_out[5] where it is above ``condition_limit`` (else
+    0.0): the FK estimator's step in one compiled call. Returns whether it converged."""
+    if not solve_into(Q, r, rho0, f_tolerance, max_iterations, initial_damping, tolerance,
+                      pose_out, status_out, rho_out):
+        return False
+    condition = leg_jacobian_condition(pose_out, base, platform)[0]
+    status_out[4] = condition
+    status_out[5] = 1.0 if condition > condition_limit else 0.0
+    return True
+
+
+@njit(cache=True)
 def leg_jacobian_conditions(poses, base, platform):
     """``leg_jacobian_condition`` of each row of poses (N, 7)."""
     n = poses.shape[0]

@@ -20,6 +20,7 @@ from gsp_drake.geometry import GspGeometry
 from gsp_drake.jacobian import leg_jacobian_rows
 from gsp_drake.kinematics.rotations import rotation_matrix_of
 from gsp_drake.model.plant import add_gsp
+from gsp_drake.small_matrices import dot3, inverse_into, matrix_vector_into
 
 
 @njit(cache=True)
@@ -262,7 +263,8 @@ def leg_space_kernel(p, quat, r_dot, base, platform, platform_inertia, platform_
     J = np.empty((6, 6))
     leg_jacobian_rows(p, rho, base, J, r)
     u = np.ascontiguousarray(J[:, :3])
-    Jinv = np.linalg.inv(J)
+    Jinv = np.empty((6, 6))
+    inverse_into(J, Jinv)
     twist = np.zeros(6)
     for j in range(6):
         for k in range(6):
@@ -278,17 +280,20 @@ def leg_space_kernel(p, quat, r_dot, base, platform, platform_inertia, platform_
     Jw = np.ascontiguousarray(Jinv[3:])
     A = np.zeros((6, 6))
     _add_gram(A, Jv, platform_mass)
-    IJw = I_W @ Jw
+    IJw = np.zeros((3, 6))
+    for j in range(3):
+        for k in range(6):
+            IJw[j, k] = I_W[j, 0] * Jw[0, k] + I_W[j, 1] * Jw[1, k] + I_W[j, 2] * Jw[2, k]
     for j in range(6):
         for k in range(6):
             A[j, k] += Jw[0, j] * IJw[0, k] + Jw[1, j] * IJw[1, k] + Jw[2, j] * IJw[2, k]
     U = np.empty((6, 3, 6))
     u_dot = np.empty((6, 3))
     q = np.empty(6)
+    EJ = np.empty((3, 6))
     for i in range(6):
         ui, ri = u[i], rho[i]
         # E Jinv = Jv - [ρ]x Jw, then (I - u uᵀ) / r
-        EJ = np.empty((3, 6))
         for k in range(6):
             EJ[0, k] = Jv[0, k] - (ri[1] * Jw[2, k] - ri[2] * Jw[1, k])
             EJ[1, k] = Jv[1, k] - (ri[2] * Jw[0, k] - ri[0] * Jw[2, k])
@@ -302,7 +307,7 @@ def leg_space_kernel(p, quat, r_dot, base, platform, platform_inertia, platform_
                 acc += U[i, d, k] * r_dot[k]
             u_dot[i, d] = acc
         v_B = v + _cross(om, ri)
-        q[i] = u_dot[i] @ v_B + ui @ _cross(om, _cross(om, ri))
+        q[i] = dot3(u_dot[i], v_B) + dot3(ui, _cross(om, _cross(om, ri)))
     acc6 = np.zeros(6)
     for j in range(6):
         for k in range(6):
@@ -311,7 +316,11 @@ def leg_space_kernel(p, quat, r_dot, base, platform, platform_inertia, platform_
     B = np.zeros(6)
     C = np.zeros(6)
     _add_transpose_times(B, Jv, a, platform_mass)
-    _add_transpose_times(B, Jw, I_W @ alpha + _cross(om, I_W @ om), 1.0)
+    I_alpha = np.empty(3)
+    I_om = np.empty(3)
+    matrix_vector_into(I_W, alpha, I_alpha)
+    matrix_vector_into(I_W, om, I_om)
+    _add_transpose_times(B, Jw, I_alpha + _cross(om, I_om), 1.0)
     _add_transpose_times(C, Jv, gravity, -platform_mass)
     m, c, I_s = section_mass, section_com_offset, section_inertia
     W = np.empty((3, 6))

@@ -72,21 +72,19 @@ class FkEstimator(LeafSystem):
 
     def _store(self, context, discrete_state, warm):
         r = self.leg_lengths_input.Eval(context)
-        pose = discrete_state.get_mutable_vector(self._pose).get_mutable_value()
-        status = discrete_state.get_mutable_vector(self._status).get_mutable_value()
-        rho = discrete_state.get_mutable_vector(self._guess).get_mutable_value()
-        lm = self.fk.lm
+        pose = discrete_state.get_mutable_value(self._pose)
+        status = discrete_state.get_mutable_value(self._status)
+        rho = discrete_state.get_mutable_value(self._guess)
+        fk = self.fk
         status[3] = 0.0
-        solved = warm and lm.solve_into(r, context.get_discrete_state(self._guess).get_value(),
-                                        pose, status, rho)
+        solved = warm and fk.estimate_into(
+            r, context.get_discrete_state(self._guess).get_value(), pose, status, rho)
         if not solved:
             status[3] = 1.0 if warm else 0.0
-            true = lm.true_lengths(r)
+            true = fk.lm.true_lengths(r)
             solved = np.all(np.isfinite(true)) and np.all(true > 0) and \
-                lm.solve_into(r, self.fk.initializer.guess(true), pose, status, rho)
+                fk.estimate_into(r, fk.initializer.guess(true), pose, status, rho)
         if solved:
-            status[4] = self.fk.condition_of(pose)
-            status[5] = float(status[4] > self.fk.condition_limit)
             return
         raise DivergenceError(
             f"FK estimator: no pose for the measured leg lengths {np.round(r, 6)} m at "

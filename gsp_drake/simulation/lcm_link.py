@@ -17,6 +17,7 @@ leg-space inertia), and the status says why in its fault bits.
 import dataclasses
 import math
 import struct
+import typing
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -102,7 +103,7 @@ def encode_command(*, utime: int, status_sequence: int, leg_forces, mode: int = 
                    ) -> bytes:
     """An ``lcmt_gsp_command`` as bytes; ValueError for non-finite forces or a bad mode (a
     controller never sends what the station would refuse)."""
-    forces = [float(f) for f in leg_forces]
+    forces = np.asarray(leg_forces, dtype=float).ravel().tolist()
     if len(forces) != 6 or not all(map(math.isfinite, forces)):
         raise ValueError(f"leg_forces must be six finite numbers, got {forces}")
     if mode not in MODES:
@@ -111,9 +112,9 @@ def encode_command(*, utime: int, status_sequence: int, leg_forces, mode: int = 
                                                        *forces, int(mode))
 
 
-@dataclasses.dataclass(frozen=True)
-class Status:
-    """A decoded ``lcmt_gsp_status`` (the same fields; readings as tuples)."""
+class Status(typing.NamedTuple):
+    """A decoded ``lcmt_gsp_status`` (the same fields; readings as tuples). A named tuple: a
+    controller decodes one per status, and a frozen dataclass takes twice as long to make."""
 
     utime: int
     sequence: int
