@@ -1,8 +1,8 @@
 """Compiled linear algebra on the few small dense matrices (6 x 6, 3-vectors) of every control
 step. numba's ``np.linalg`` and ``@`` call LAPACK and BLAS, whose per-call overhead and
 workspace allocation cost more than the arithmetic at these sizes (measured in
-``leg_space_kernel``: 6.1 µs a call with them, 3.9 µs without); these loops do the same arithmetic with no
-calls out."""
+``leg_space_kernel``: 6.1 µs a call with them, 3.9 µs without); these loops do the same
+arithmetic with no calls out."""
 
 import numpy as np
 from numba import njit
@@ -11,7 +11,8 @@ from numba import njit
 @njit(cache=True)
 def inverse_into(A, out):
     """out = A⁻¹ for A (n, n): Gaussian elimination with partial pivoting on [A | I], then
-    back substitution; ValueError where A is singular to working precision (a pivot at most 1e-14 of its largest entry)."""
+    back substitution; ValueError where A is singular to working precision (a pivot at
+    most 1e-14 of its largest entry)."""
     n = A.shape[0]
     M = np.zeros((n, 2 * n))
     scale = 0.0
