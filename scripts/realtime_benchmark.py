@@ -12,9 +12,10 @@ answered within the period, its compute per status (p50), and the station's side
 of steps that applied the answer to the status before, its cycle's wall time (p50) and the
 cycles it ran late), medians over ``--repeats`` runs.
 Then, for the proposed controller, what each real-time setting changes, one at a time over a
-baseline measured in the same run: CPU pinning (os.sched_setaffinity), gc.freeze() and
-gc.disable() in the loop, busy-waiting instead of sleeping (the controller alone, then both
-programs), and SCHED_FIFO (where permitted).
+baseline measured in the same run: CPU pinning (os.sched_setaffinity) of each loop, then of
+LCM's threads off the controller's CPU (``--helper-cpu``), gc.freeze() and gc.disable() in the
+loop, busy-waiting instead of sleeping (the controller alone, then both programs), and
+SCHED_FIFO (where permitted), with how often the controller's loop was preempted.
 First, the issue's two-process check (``link_check``): ``--link-runs`` runs of 10 s, each
 against the in-process run measured in the same run. Writes
 ``--out``/realtime_benchmark.json and prints markdown tables.
@@ -40,6 +41,11 @@ VARIANTS = {  # name: (station arguments, controller arguments)
     "+ gc frozen, pinned": (["--cpu", "0"], ["--cpu", "1"]),
     "+ gc frozen, pinned, controller busy-waits": (["--cpu", "0"],
                                                    ["--cpu", "1", "--busy-wait"]),
+    "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0": (
+        ["--cpu", "0", "--helper-cpu", "0"], ["--cpu", "1", "--helper-cpu", "0", "--busy-wait"]),
+    "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0, controller SCHED_FIFO 50": (
+        ["--cpu", "0", "--helper-cpu", "0"],
+        ["--cpu", "1", "--helper-cpu", "0", "--busy-wait", "--rt-priority", "50"]),
     "+ gc frozen, pinned, controller busy-waits, station SCHED_FIFO 50": (
         ["--cpu", "0", "--rt-priority", "50"], ["--cpu", "1", "--busy-wait"]),
     "+ gc frozen, pinned, both busy-wait": (["--cpu", "0", "--busy-wait"],
@@ -48,7 +54,7 @@ VARIANTS = {  # name: (station arguments, controller arguments)
         ["--cpu", "0", "--busy-wait", "--rt-priority", "50"],
         ["--cpu", "1", "--busy-wait", "--rt-priority", "50"]),
 }
-BEST = "+ gc frozen, pinned, controller busy-waits"
+BEST = "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0"
 
 
 def _netns():
@@ -137,6 +143,10 @@ def summary(runs):
         "latency_max_s": median(c["latency_max_s"] for c, *_ in runs),
         "on_time_share": median(c["on_time_share"] for c, *_ in runs),
         "compute_p50_s": median(c.get("compute_p50_s") for c, *_ in runs),
+        # How often the controller's loop was preempted (involuntary context switches).
+        "controller_preemptions_per_status": median(
+            c["loop_involuntary_switches"] / max(c["cycles"], 1)
+            if "loop_involuntary_switches" in c else None for c, *_ in runs),
         "station_cycle_p50_s": median(s.get("station_cycle_p50_s") for _, s, *_ in runs),
         "station_on_time_share": median(s["on_time_share"] for _, s, *_ in runs),
         "station_late_cycles": median(s["station_missed_realtime_cycles"] for _, s, *_ in runs),
@@ -149,6 +159,11 @@ def summary(runs):
 
 def _us(seconds):
     return "-" if seconds is None else f"{seconds * 1e6:.0f}"
+
+
+def _per(result):
+    value = result.get("controller_preemptions_per_status")
+    return "-" if value is None else f"{value:.2f}"
 
 
 def main(argv=None):
@@ -217,26 +232,27 @@ def main(argv=None):
         print(f"\n{args.duration:g} s at 1 kHz, two processes over UDP multicast "
               f"({results['cpus']} CPUs), settings '{BEST}', medians of {args.repeats}:\n")
         print("| controller | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
-              "compute p50 (us) | station cycles on the previous answer | station cycle p50 (us) "
-              "| station cycles late | goal p99 <= 500 us, >= 99.9 % |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+              "compute p50 (us) | controller preempted / status | station cycles on the "
+              "previous answer | station cycle p50 (us) | station cycles late | goal p99 <= "
+              "500 us, >= 99.9 % |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for controller, r in results["controllers"].items():
             met = (r["latency_p99_s"] or 1) <= GOAL_P99_S and r["on_time_share"] >= GOAL_ON_TIME
             print(f"| {controller} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
                   f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
-                  f"{_us(r['compute_p50_s'])} | {r['station_on_time_share']:.2%} | "
-                  f"{_us(r['station_cycle_p50_s'])} | {r['station_late_cycles']} | "
-                  f"{'met' if met else 'not met'} |")
+                  f"{_us(r['compute_p50_s'])} | {_per(r)} | "
+                  f"{r['station_on_time_share']:.2%} | {_us(r['station_cycle_p50_s'])} | "
+                  f"{r['station_late_cycles']} | {'met' if met else 'not met'} |")
     if results["variants"]:
         print(f"\nfinite_time_smc, {args.variant_duration:g} s each, one setting added at a "
               "time:\n")
         print("| settings | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
-              "station cycles on the previous answer | station cycle p50 (us) | "
-              "station cycles late |")
-        print("|---|---|---|---|---|---|---|---|")
+              "controller preempted / status | station cycles on the previous answer | "
+              "station cycle p50 (us) | station cycles late |")
+        print("|---|---|---|---|---|---|---|---|---|")
         for name, r in results["variants"].items():
             print(f"| {name} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
-                  f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
+                  f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | {_per(r)} | "
                   f"{r['station_on_time_share']:.2%} | {_us(r['station_cycle_p50_s'])} | "
                   f"{r['station_late_cycles']} |")
     print(f"\nwrote {out / 'realtime_benchmark.json'}")

@@ -194,6 +194,34 @@ def test_realtime_settings_pin_the_loop_and_leave_lcm_threads_free():
         RealtimeSettings(cpu=-1)
 
 
+def test_helper_cpu_pins_the_other_threads_off_the_loops_cpu_and_restores_them():
+    # Left free, LCM's threads land on the loop's CPU and preempt it twice a cycle
+    # (gsp_drake/hardware/realtime.py): helper_cpu gives them a CPU of their own.
+    started, stop = threading.Event(), threading.Event()
+    thread = threading.Thread(target=lambda: (started.set(), stop.wait(10)))
+    thread.start()
+    started.wait(5)
+    free = os.sched_getaffinity(thread.native_id)
+    mine = os.sched_getaffinity(0)
+    loop_cpu, helper_cpu = min(mine), max(mine)
+    try:
+        with realtime_settings(RealtimeSettings(cpu=loop_cpu, helper_cpu=helper_cpu,
+                                                gc="on")) as applied:
+            assert applied["cpu"] == loop_cpu and applied["helper_cpu"] == helper_cpu
+            assert os.sched_getaffinity(0) == {loop_cpu}
+            assert os.sched_getaffinity(thread.native_id) == {helper_cpu}
+        assert os.sched_getaffinity(0) == mine
+        assert os.sched_getaffinity(thread.native_id) == free
+    finally:
+        stop.set()
+        thread.join()
+    with pytest.raises(ValueError, match="helper_cpu = -2"):
+        RealtimeSettings(helper_cpu=-2)
+    with pytest.raises(ValueError, match="helper_cpu = 4096: this process may run on CPUs"):
+        with realtime_settings(RealtimeSettings(helper_cpu=4096)):
+            pass
+
+
 @pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root (.ci/run has it)")
 def test_realtime_priority_puts_helper_threads_one_above_the_loop_and_restores_them():
     # Under SCHED_FIFO a spinning loop starves any thread of the normal class on its CPU:

@@ -59,13 +59,14 @@ def _wait_for(path, text, timeout):
 
 
 def _pinned(cpu, *, busy_wait):
-    """Pinned to ``cpu`` where there are two; the controller busy-waits for its statuses,
-    the station sleeps between cycles, which leaves a CPU's idle time to the kernel and the
-    rest of the machine (two spinning processes on two CPUs leave it none:
-    scripts/realtime_benchmark.py measures both)."""
+    """Pinned to ``cpu`` where there are two, with both programs' LCM threads on CPU 0, the
+    station's (off the controller's loop, which they would preempt); the controller
+    busy-waits for its statuses, the station sleeps between cycles, which leaves a CPU's
+    idle time to the kernel and the rest of the machine (two spinning processes on two CPUs
+    leave it none: scripts/realtime_benchmark.py measures both)."""
     if len(os.sched_getaffinity(0)) < 2:
         return []
-    return ["--cpu", str(cpu), *(["--busy-wait"] if busy_wait else [])]
+    return ["--cpu", str(cpu), "--helper-cpu", "0", *(["--busy-wait"] if busy_wait else [])]
 
 
 def _pair(netns, folder, duration):

@@ -49,7 +49,11 @@ def add_common_arguments(parser: argparse.ArgumentParser, positive_float):
                         help="seconds of station time (default: the scenario's); give both "
                              "programs the same")
     parser.add_argument("--cpu", type=int, default=None, metavar="N",
-                        help="pin the process to CPU N (os.sched_setaffinity)")
+                        help="pin the loop's thread to CPU N (os.sched_setaffinity)")
+    parser.add_argument("--helper-cpu", type=int, default=None, metavar="N",
+                        help="pin the process's other threads (LCM's socket readers) to CPU "
+                             "N, off the loop's CPU (the controller's, where they preempt "
+                             "it)")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="P",
                         help="run under SCHED_FIFO at priority P (1-99), where permitted")
     parser.add_argument("--gc", choices=("freeze", "on"), default="freeze",
@@ -114,8 +118,8 @@ def prepare(args) -> tuple[ScenarioConfig, str, RealtimeSettings]:
         raise ValueError(f"lcm_url = {scenario.lcm_url!r}: memq:// is a bus inside one "
                          "process; the two programs need udpm:// (or run both in one "
                          "process: gsp-drake simulate --over-lcm)")
-    settings = RealtimeSettings(cpu=args.cpu, priority=args.rt_priority, gc=args.gc,
-                                busy_wait=args.busy_wait)
+    settings = RealtimeSettings(cpu=args.cpu, helper_cpu=args.helper_cpu,
+                                priority=args.rt_priority, gc=args.gc, busy_wait=args.busy_wait)
     files.writable_folder(args.out)
     return scenario, warning, settings
 
@@ -164,6 +168,7 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
         except KeyboardInterrupt as stop:
             interrupted = stop
     result, timing = run.finish()
+    timing.notes.update(_switch_notes(applied))
     metrics = write_station_outputs(result, timing, out, "station")
     _say(f"station: {metrics['status']} at t = {result.signals['time'][-1]:.3f} s "
          f"({timing.notes['stop_reason']}); {timing.cycles} cycles with a command, "
@@ -257,6 +262,7 @@ def run_control(scenario: ScenarioConfig, controller, name: str, *, out: Path, w
             node.send_hold()
             interrupted = stop
     timing = node.timing()
+    timing.notes.update(_switch_notes(applied))
     metrics = node.metrics()
     if failure is not None:
         metrics["status"] = "link lost"
@@ -274,6 +280,13 @@ def run_control(scenario: ScenarioConfig, controller, name: str, *, out: Path, w
     if failure is not None:
         raise LinkError(f"control: {failure}")
     return metrics
+
+
+def _switch_notes(applied: dict) -> dict:
+    """timing.json's ``loop_voluntary_switches`` and ``loop_involuntary_switches``: how often
+    the loop's thread waited, and was preempted, during the run (where the OS says)."""
+    return {f"loop_{kind}_switches": applied[f"{kind}_switches"]
+            for kind in ("voluntary", "involuntary") if f"{kind}_switches" in applied}
 
 
 def _us(seconds):

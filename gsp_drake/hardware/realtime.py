@@ -3,10 +3,15 @@
 no garbage collection pauses inside the loop (``gc.freeze()`` then ``gc.disable()``).
 ``scripts/realtime_benchmark.py`` measures what each changes.
 
-The LCM library reads its UDP socket in a thread of its own, which wakes on every packet (2 kHz
-here). ``cpu`` pins the calling thread only and leaves those threads free: pinned beside a
-busy loop they wait for it to be preempted, and the station applied fewer answers on time
-(tracking 1.5-2.1x the in-process run's against 1.1-1.6x left free, four runs each).
+The LCM library reads its UDP socket in a thread of its own, which wakes on every packet on the
+group, a program's own included (2 kHz here). ``cpu`` pins the calling thread only: pinned
+beside a busy loop those threads wait for it to be preempted, and the station applied fewer
+answers on time (tracking 1.5-2.1x the in-process run's against 1.1-1.6x left free, four runs
+each). Left free, though, they land on the loop's CPU as often as not and preempt it, twice a
+cycle: the controller's loop was preempted 1.5 times per status (15,000 involuntary context
+switches in 10 s), each in the middle of its work. ``helper_cpu`` pins every other thread
+of the process to a CPU of their own choosing: the controller's loop alone on one CPU, the
+LCM threads of both programs on the station's (``scripts/realtime_benchmark.py``).
 ``priority`` puts every thread under SCHED_FIFO, the helpers one above the loop: with only
 the loop's thread there, the helpers starved behind the spinning loops on both CPUs
 (statuses stalled for tens of ms)."""
@@ -20,21 +25,25 @@ import threading
 
 @dataclasses.dataclass
 class RealtimeSettings:
-    """``cpu``: pin the process to this CPU (None: leave it); ``priority``: SCHED_FIFO at this
-    priority, 1-99 (None: the normal class); ``gc``: "freeze" (collect, freeze the survivors
-    and disable the collector for the loop), or "on" (Python's default); ``busy_wait``: spin
-    instead of sleeping between cycles (the station) or between statuses (the controller): no
-    wake-up latency, a whole CPU used."""
+    """``cpu``: pin the loop's thread to this CPU (None: leave it); ``helper_cpu``: pin the
+    process's other threads (LCM's) to this CPU (None: leave them); ``priority``: SCHED_FIFO
+    at this priority, 1-99 (None: the normal class); ``gc``: "freeze" (collect, freeze the
+    survivors and disable the collector for the loop), or "on" (Python's default);
+    ``busy_wait``: spin instead of sleeping between cycles (the station) or between statuses
+    (the controller): no wake-up latency, a whole CPU used."""
 
     cpu: int | None = None
+    helper_cpu: int | None = None
     priority: int | None = None
     gc: str = "freeze"
     busy_wait: bool = False
 
     def __post_init__(self):
-        if self.cpu is not None and (isinstance(self.cpu, bool) or not isinstance(self.cpu, int)
-                                     or self.cpu < 0):
-            raise ValueError(f"cpu = {self.cpu!r}: must be a CPU number >= 0")
+        for name in ("cpu", "helper_cpu"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int)
+                                      or value < 0):
+                raise ValueError(f"{name} = {value!r}: must be a CPU number >= 0")
         if self.priority is not None and (isinstance(self.priority, bool) or
                                           not isinstance(self.priority, int)
                                           or not 1 <= self.priority <= 99):
@@ -51,13 +60,28 @@ def _threads() -> list[int]:
         return [0]
 
 
+def context_switches() -> dict[str, int]:
+    """The calling thread's context switches so far (Linux: /proc/thread-self/status):
+    ``voluntary`` (it waited) and ``involuntary`` (it was preempted); {} where unknown."""
+    keys = {"voluntary_ctxt_switches": "voluntary",
+            "nonvoluntary_ctxt_switches": "involuntary"}
+    try:
+        with open("/proc/thread-self/status") as status:
+            return {keys[name]: int(value) for name, _, value in
+                    (line.partition(":") for line in status) if name in keys}
+    except OSError:
+        return {}
+
+
 @contextlib.contextmanager
 def realtime_settings(settings: RealtimeSettings):
-    """Applies ``settings`` for the block: ``cpu`` to the calling thread, ``priority`` to every
-    thread of the process (the module's docstring says why); yields what was applied (a
-    dict: what the OS refused is said, not raised: a loop runs without it). Restores the
-    previous state after."""
-    applied = {"cpu": None, "priority": None, "gc": settings.gc}
+    """Applies ``settings`` for the block: ``cpu`` to the calling thread, ``helper_cpu`` to
+    the others, ``priority`` to every thread of the process (the module's docstring says
+    why); yields what was applied (a dict: what the OS refused is said, not raised: a loop
+    runs without it). Restores the previous state after, and adds to the dict the loop's
+    ``voluntary_switches`` and ``involuntary_switches`` inside the block (``context_switches``:
+    how often it waited, how often it was preempted)."""
+    applied = {"cpu": None, "helper_cpu": None, "priority": None, "gc": settings.gc}
     me = threading.get_native_id()
     schedule = {}
     for tid in _threads() if settings.priority is not None else []:
@@ -66,10 +90,22 @@ def realtime_settings(settings: RealtimeSettings):
         except OSError:  # a thread that ended meanwhile
             pass
     affinity = os.sched_getaffinity(0)
-    if settings.cpu is not None:
-        if settings.cpu not in affinity:
-            raise ValueError(f"cpu = {settings.cpu}: this process may run on CPUs "
+    for name in ("cpu", "helper_cpu"):
+        cpu = getattr(settings, name)
+        if cpu is not None and cpu not in affinity:
+            raise ValueError(f"{name} = {cpu}: this process may run on CPUs "
                              f"{sorted(affinity)} only")
+    helpers = {}
+    for tid in _threads() if settings.helper_cpu is not None else []:
+        if tid != me:
+            try:
+                helpers[tid] = os.sched_getaffinity(tid)
+                os.sched_setaffinity(tid, {settings.helper_cpu})
+            except OSError:  # ended meanwhile
+                helpers.pop(tid, None)
+    if settings.helper_cpu is not None:
+        applied["helper_cpu"] = settings.helper_cpu
+    if settings.cpu is not None:
         os.sched_setaffinity(0, {settings.cpu})
         applied["cpu"] = settings.cpu
     if settings.priority is not None:
@@ -85,9 +121,13 @@ def realtime_settings(settings: RealtimeSettings):
         gc.collect()
         gc.freeze()
         gc.disable()
+    switches = context_switches()
     try:
         yield applied
     finally:
+        after = context_switches()
+        for kind, count in after.items():
+            applied[f"{kind}_switches"] = count - switches.get(kind, 0)
         if settings.gc == "freeze":
             gc.unfreeze()
             if gc_was_enabled:
@@ -99,3 +139,8 @@ def realtime_settings(settings: RealtimeSettings):
                 pass
         if settings.cpu is not None:
             os.sched_setaffinity(0, affinity)
+        for tid, mask in helpers.items():
+            try:
+                os.sched_setaffinity(tid, mask)
+            except OSError:  # ended meanwhile
+                pass
