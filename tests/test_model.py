@@ -131,3 +131,25 @@ def test_custom_platform_builds_and_closes(other_geometry):
     np.testing.assert_allclose(gsp.leg_lengths(pc),
                                inverse_kinematics(other_geometry, p, [1, 0, 0, 0]), atol=1e-12)
     assert gsp.loop_closure_gaps(pc).max() < 1e-9
+
+
+def test_compiled_gaps_are_the_plants_body_poses_gaps(built):
+    # The watchdog's kernel (the loop's path) against the gaps from the plant's own body
+    # poses, at states off the closed loop (random joint positions: gaps of centimetres).
+    from gsp_drake.model.plant import worst_gap
+
+    diagram, gsp = built
+    _, pc = _plant_context(diagram, gsp)
+    rng = np.random.default_rng(5)
+    q0 = gsp.plant.GetPositions(pc).copy()
+    for _ in range(20):
+        q = q0 + rng.normal(scale=0.02, size=q0.shape)
+        q[gsp.platform_position_indices[:4]] /= np.linalg.norm(q[gsp.platform_position_indices[:4]])
+        gsp.plant.SetPositions(pc, q)
+        expected = gsp.loop_closure_gaps(pc)
+        assert expected.max() > 1e-3
+        np.testing.assert_allclose(gsp.loop_closure_gaps_from_positions(q), expected,
+                                   rtol=1e-12, atol=1e-15)
+        assert worst_gap(expected) == expected.max()
+    assert np.isnan(worst_gap(np.array([0.0, np.nan, 1.0, 0.0, 0.0, 0.0])))
+    gsp.plant.SetPositions(pc, q0)

@@ -28,7 +28,7 @@ from gsp_drake.kinematics.rotations import rotation_matrix_of
 from gsp_drake.model.sdf import default_sdf_path, leg_frame_rotations, make_sdf
 
 __all__ = ["TIME_STEP", "GspPlant", "add_gsp", "loop_closure_gaps_from_positions",
-           "make_plant"]
+           "make_plant", "worst_gap"]
 
 TIME_STEP = 1e-3
 """The plant's (and the loop's) default period: 1 ms (s)."""
@@ -45,18 +45,33 @@ def loop_closure_gaps_from_positions(q, R_BL, base_points, platform_points, r_ho
     norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
     R = rotation_matrix_of(qw, qx, qy, qz)
-    p = np.array([q[platform_q[4]], q[platform_q[5]], q[platform_q[6]]])
     gaps = np.empty(6)
     for i in range(6):
         t1, t2 = q[universal_q[i, 0]], q[universal_q[i, 1]]
         r = r_home[i] + q[prismatic_q[i]]
         # Rx(θ1) Ry(θ2) e_z = (sin θ2, -sin θ1 cos θ2, cos θ1 cos θ2)
-        u_L = np.array([math.sin(t2), -math.sin(t1) * math.cos(t2), math.cos(t1) * math.cos(t2)])
-        on_leg = base_points[i] + r * (R_BL[i] @ u_L)
-        on_platform = p + R @ platform_points[i]
-        d = on_leg - on_platform
-        gaps[i] = math.sqrt(d @ d)
+        u0, u1, u2 = math.sin(t2), -math.sin(t1) * math.cos(t2), math.cos(t1) * math.cos(t2)
+        squared = 0.0
+        for k in range(3):  # written out: BLAS calls cost more than these products
+            on_leg = base_points[i, k] + r * (R_BL[i, k, 0] * u0 + R_BL[i, k, 1] * u1 +
+                                              R_BL[i, k, 2] * u2)
+            on_platform = q[platform_q[4 + k]] + R[k, 0] * platform_points[i, 0] + \
+                R[k, 1] * platform_points[i, 1] + R[k, 2] * platform_points[i, 2]
+            squared += (on_leg - on_platform) ** 2
+        gaps[i] = math.sqrt(squared)
     return gaps
+
+
+@njit(cache=True)
+def worst_gap(gaps):
+    """The largest of ``gaps``, NaN if any is NaN (a diverged state is never within a
+    limit)."""
+    worst = -math.inf
+    for gap in gaps:
+        if gap != gap:
+            return math.nan
+        worst = max(worst, gap)
+    return worst
 
 
 @dataclasses.dataclass

@@ -4,7 +4,7 @@ run at the step it diverges."""
 from pydrake.systems.framework import LeafSystem
 
 from gsp_drake.errors import DivergenceError
-from gsp_drake.model.plant import GspPlant, loop_closure_gaps_from_positions
+from gsp_drake.model.plant import GspPlant, loop_closure_gaps_from_positions, worst_gap
 
 
 class LoopClosureWatchdog(LeafSystem):
@@ -36,8 +36,9 @@ class LoopClosureWatchdog(LeafSystem):
     def _calc_gaps(self, context, output):
         x = self.plant_state_input.Eval(context)
         gaps = loop_closure_gaps_from_positions(x[:self._nq], *self._kernel_arguments)
-        if not gaps.max() <= self.limit:
-            raise DivergenceError(f"the loop-closure gap reached {gaps.max():.3g} m (limit "
+        worst = worst_gap(gaps)
+        if not worst <= self.limit:
+            raise DivergenceError(f"the loop-closure gap reached {worst:.3g} m (limit "
                                   f"{self.limit:g} m) at t = {context.get_time():.4f} s: the "
                                   "simulation diverged", context.get_time(), "loop_closure_gaps")
         output.SetFromVector(gaps)
