@@ -10,7 +10,7 @@ For the proposed controller (finite_time_smc) and PD it reports the controller's
 from a status received to its command published (p50, p99, max), the share of statuses it
 answered within the period, its compute per status (p50), and the station's side (the share
 of steps that applied the answer to the status before, its cycle's wall time (p50) and the
-cycles it ran late), medians over ``--repeats`` runs.
+cycles it ran late), medians over ``--repeats`` runs, interleaved round by round.
 Then, for the proposed controller, what each real-time setting changes, one at a time over a
 baseline measured in the same run: CPU pinning (os.sched_setaffinity) of each loop, then of
 LCM's threads off the controller's CPU (``--helper-cpu``), gc.freeze() and gc.disable() in the
@@ -188,26 +188,28 @@ def main(argv=None):
         with tempfile.TemporaryDirectory() as scratch:
             scratch = Path(scratch)
 
-            def measure(controller, duration, station_args, controller_args):
-                runs = []
-                for _ in range(args.repeats):
-                    folder = Path(tempfile.mkdtemp(dir=scratch))
-                    runs.append(run_pair(netns, controller, duration, station_args,
-                                         controller_args, folder))
-                return summary(runs)
+            def measure(jobs, duration):
+                """Each job's repeats, interleaved (round by round over the jobs), so that
+                a change in the host's pace hits every job alike; the jobs' summaries."""
+                runs = {name: [] for name in jobs}
+                for round_ in range(args.repeats):
+                    for name, (controller, station_args, controller_args) in jobs.items():
+                        folder = Path(tempfile.mkdtemp(dir=scratch))
+                        runs[name].append(run_pair(netns, controller, duration, station_args,
+                                                   controller_args, folder))
+                        print(f"{name} (round {round_ + 1}): {runs[name][-1][0]}", flush=True)
+                return {name: summary(done) for name, done in runs.items()}
 
             if args.link_runs > 0:
                 results["link_check"] = link_check(netns, args.link_runs, scratch)
-            for controller in ("finite_time_smc", "pd") if args.duration > 0 else ():
-                results["controllers"][controller] = measure(controller, args.duration,
-                                                             *VARIANTS[BEST])
-                print(f"{controller}: {results['controllers'][controller]}", flush=True)
+            if args.duration > 0:
+                results["controllers"] = measure(
+                    {name: (name, *VARIANTS[BEST]) for name in ("finite_time_smc", "pd")},
+                    args.duration)
             if args.variant_duration > 0:
-                for name, (station_args, controller_args) in VARIANTS.items():
-                    results["variants"][name] = measure("finite_time_smc",
-                                                        args.variant_duration, station_args,
-                                                        controller_args)
-                    print(f"{name}: {results['variants'][name]}", flush=True)
+                results["variants"] = measure(
+                    {name: ("finite_time_smc", *settings) for name, settings in VARIANTS.items()},
+                    args.variant_duration)
     finally:
         subprocess.run(["ip", "netns", "del", netns], check=False)
     (out / "realtime_benchmark.json").write_text(json.dumps(results, indent=1) + "\n")
