@@ -8,8 +8,9 @@ pace hits each alike; medians per way.
 
     python scripts/wait_slowdown.py [--controller finite_time_smc] [--statuses 1500]
 
-On this shared VM the work ran 2-3 times slower after any wait than back to back: the gap
-between the controller's real-time latency and its lockstep compute (docs/guides/lcm.md).
+On this shared VM the work ran 1.1-1.9 times slower after busy-waiting and 1.5-2.9 times
+after sleeping than back to back (runs of one session): part of the gap between the
+controller's real-time latency and its back-to-back compute (docs/guides/lcm.md).
 """
 
 import argparse
