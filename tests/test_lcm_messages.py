@@ -166,55 +166,49 @@ def test_the_programs_refuse_an_in_process_bus_and_a_negative_wait(tmp_path, cap
     assert "must be a number >= 0" in capsys.readouterr().err
 
 
-def test_realtime_settings_pin_the_loop_and_leave_lcm_threads_free():
-    # The LCM library reads its socket in a thread of its own: pinned beside the busy loop
-    # it delivers late (gsp_drake/hardware/realtime.py), so only the calling thread is pinned.
-    started, stop = threading.Event(), threading.Event()
-
-    def helper():
-        started.set()
-        stop.wait(10)
-
-    thread = threading.Thread(target=helper)
-    thread.start()
-    started.wait(5)
-    free = os.sched_getaffinity(thread.native_id)
-    mine = os.sched_getaffinity(0)
-    cpu = min(mine)
-    try:
-        with realtime_settings(RealtimeSettings(cpu=cpu, gc="on")) as applied:
-            assert applied["cpu"] == cpu
-            assert os.sched_getaffinity(0) == {cpu}
-            assert os.sched_getaffinity(thread.native_id) == free
-        assert os.sched_getaffinity(0) == mine
-    finally:
-        stop.set()
-        thread.join()
-    with pytest.raises(ValueError, match="cpu = -1"):
-        RealtimeSettings(cpu=-1)
-
-
-def test_helper_cpu_pins_the_other_threads_off_the_loops_cpu_and_restores_them():
-    # Left free, LCM's threads land on the loop's CPU and preempt it twice a cycle
-    # (gsp_drake/hardware/realtime.py): helper_cpu gives them a CPU of their own.
+@pytest.fixture
+def helper_thread():
+    """A second thread of this process (as LCM's socket reader is), alive for the test."""
     started, stop = threading.Event(), threading.Event()
     thread = threading.Thread(target=lambda: (started.set(), stop.wait(10)))
     thread.start()
     started.wait(5)
-    free = os.sched_getaffinity(thread.native_id)
+    yield thread
+    stop.set()
+    thread.join()
+
+
+def test_realtime_settings_pin_the_loop_and_leave_lcm_threads_free(helper_thread):
+    # The LCM library reads its socket in a thread of its own: pinned beside the busy loop
+    # it delivers late (gsp_drake/hardware/realtime.py), so only the calling thread is pinned.
+    free = os.sched_getaffinity(helper_thread.native_id)
+    mine = os.sched_getaffinity(0)
+    cpu = min(mine)
+    with realtime_settings(RealtimeSettings(cpu=cpu, gc="on")) as applied:
+        assert applied["cpu"] == cpu
+        assert os.sched_getaffinity(0) == {cpu}
+        assert os.sched_getaffinity(helper_thread.native_id) == free
+    assert os.sched_getaffinity(0) == mine
+    with pytest.raises(ValueError, match="cpu = -1"):
+        RealtimeSettings(cpu=-1)
+
+
+def test_helper_cpu_pins_the_other_threads_off_the_loops_cpu_and_restores_them(helper_thread):
+    # Left free, LCM's threads land on the loop's CPU and preempt it twice a cycle
+    # (gsp_drake/hardware/realtime.py): helper_cpu gives them a CPU of their own.
+    tid = helper_thread.native_id
+    free = os.sched_getaffinity(tid)
     mine = os.sched_getaffinity(0)
     loop_cpu, helper_cpu = min(mine), max(mine)
-    try:
-        with realtime_settings(RealtimeSettings(cpu=loop_cpu, helper_cpu=helper_cpu,
-                                                gc="on")) as applied:
-            assert applied["cpu"] == loop_cpu and applied["helper_cpu"] == helper_cpu
-            assert os.sched_getaffinity(0) == {loop_cpu}
-            assert os.sched_getaffinity(thread.native_id) == {helper_cpu}
-        assert os.sched_getaffinity(0) == mine
-        assert os.sched_getaffinity(thread.native_id) == free
-    finally:
-        stop.set()
-        thread.join()
+    with realtime_settings(RealtimeSettings(cpu=loop_cpu, helper_cpu=helper_cpu,
+                                            gc="on")) as applied:
+        assert applied["cpu"] == loop_cpu and applied["helper_cpu"] == helper_cpu
+        assert os.sched_getaffinity(0) == {loop_cpu}
+        assert os.sched_getaffinity(tid) == {helper_cpu}
+        assert applied.get("involuntary_switches") is None  # counted when the block ends
+    assert os.sched_getaffinity(0) == mine
+    assert os.sched_getaffinity(tid) == free
+    assert applied["involuntary_switches"] >= 0 and applied["voluntary_switches"] >= 0
     with pytest.raises(ValueError, match="helper_cpu = -2"):
         RealtimeSettings(helper_cpu=-2)
     with pytest.raises(ValueError, match="helper_cpu = 4096: this process may run on CPUs"):
@@ -223,23 +217,17 @@ def test_helper_cpu_pins_the_other_threads_off_the_loops_cpu_and_restores_them()
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root (.ci/run has it)")
-def test_realtime_priority_puts_helper_threads_one_above_the_loop_and_restores_them():
+def test_realtime_priority_puts_helper_threads_one_above_the_loop_and_restores_them(
+        helper_thread):
     # Under SCHED_FIFO a spinning loop starves any thread of the normal class on its CPU:
     # LCM's receive thread must be above it (gsp_drake/hardware/realtime.py).
-    started, stop = threading.Event(), threading.Event()
-    thread = threading.Thread(target=lambda: (started.set(), stop.wait(10)))
-    thread.start()
-    started.wait(5)
-    before = os.sched_getscheduler(thread.native_id)
-    try:
-        with realtime_settings(RealtimeSettings(priority=10, gc="on")) as applied:
-            assert applied["priority"] == 10
-            assert os.sched_getscheduler(0) == os.SCHED_FIFO
-            assert os.sched_getparam(0).sched_priority == 10
-            assert os.sched_getscheduler(thread.native_id) == os.SCHED_FIFO
-            assert os.sched_getparam(thread.native_id).sched_priority == 11
-        assert os.sched_getscheduler(0) == os.SCHED_OTHER
-        assert os.sched_getscheduler(thread.native_id) == before
-    finally:
-        stop.set()
-        thread.join()
+    tid = helper_thread.native_id
+    before = os.sched_getscheduler(tid)
+    with realtime_settings(RealtimeSettings(priority=10, gc="on")) as applied:
+        assert applied["priority"] == 10
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO
+        assert os.sched_getparam(0).sched_priority == 10
+        assert os.sched_getscheduler(tid) == os.SCHED_FIFO
+        assert os.sched_getparam(tid).sched_priority == 11
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    assert os.sched_getscheduler(tid) == before
