@@ -2,45 +2,35 @@
 step. numba's ``np.linalg`` and ``@`` call LAPACK and BLAS, whose per-call overhead and
 workspace allocation cost more than the arithmetic at these sizes (measured in
 ``leg_space_kernel``: 6.1 µs a call with them, 3.9 µs without); these loops do the same
-arithmetic with no calls out."""
+arithmetic with no calls out. ``invert_into`` is the one inverse of the leg Jacobian: the
+leg-space model's and the FK estimator's condition number (``lm_kernels``) both use it."""
 
 import numpy as np
 from numba import njit
 
 
 @njit(cache=True)
-def inverse_into(A, out):
+def invert_into(A, out):
     """out = A⁻¹ for A (n, n): Gaussian elimination with partial pivoting on [A | I], then
-    back substitution; ValueError where A is singular to working precision (a pivot at
-    most 1e-14 of its largest entry)."""
+    back substitution. False (out left undefined) where A is singular to working precision:
+    a pivot at most 1e-14 of A's Frobenius norm."""
     n = A.shape[0]
-    M = np.zeros((n, 2 * n))
-    scale = 0.0
+    width = 2 * n
+    M = np.zeros((n, width))  # [A | I], reduced to [U | L⁻¹ P]
+    norm = 0.0
     for i in range(n):
         for j in range(n):
             M[i, j] = A[i, j]
-            scale = max(scale, abs(A[i, j]))
+            norm += A[i, j] * A[i, j]
         M[i, n + i] = 1.0
-    _eliminate(M, n, n, scale)
-    for i in range(n - 1, -1, -1):  # back substitution on the n right-hand sides
-        for c in range(n):
-            acc = M[i, n + c]
-            for j in range(i + 1, n):
-                acc -= M[i, j] * out[j, c]
-            out[i, c] = acc / M[i, i]
-
-
-@njit(cache=True)
-def _eliminate(M, n, columns, scale):
-    """Forward elimination of M = [A | B] (B: ``columns`` columns) to upper triangular A."""
-    width = n + columns
+    scale = np.sqrt(norm)
     for col in range(n):
         pivot = col
         for i in range(col + 1, n):
             if abs(M[i, col]) > abs(M[pivot, col]):
                 pivot = i
         if not abs(M[pivot, col]) > 1e-14 * scale:
-            raise ValueError("a singular matrix (a pivot below 1e-14 of its largest entry)")
+            return False
         if pivot != col:
             for j in range(col, width):
                 M[col, j], M[pivot, j] = M[pivot, j], M[col, j]
@@ -50,6 +40,13 @@ def _eliminate(M, n, columns, scale):
             if factor != 0.0:
                 for j in range(col, width):
                     M[i, j] -= factor * M[col, j]
+    for i in range(n - 1, -1, -1):  # back substitution on the n right-hand sides
+        for c in range(n):
+            acc = M[i, n + c]
+            for j in range(i + 1, n):
+                acc -= M[i, j] * out[j, c]
+            out[i, c] = acc / M[i, i]
+    return True
 
 
 @njit(cache=True)

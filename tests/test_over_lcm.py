@@ -196,6 +196,7 @@ def test_simulate_over_lcm_command(tmp_path, capsys):
     ({"hold_frequency": 1e4}, "hardware.hold_frequency"),  # past the sampled loop's reach
     ({"hold_damping_ratio": -1.0}, "hardware.hold_damping_ratio"),
     ({"hold_integral": 800.0}, "hardware.hold_integral"),  # >= 2 zeta w: unstable
+    ({"hold_damping_ratio": 0.0}, "hardware.hold_integral"),  # an integral, no damping
 ])
 def test_bad_hold_gains_are_refused_by_name(hardware, field):
     with pytest.raises(ValueError, match=field):

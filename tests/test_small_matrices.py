@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gsp_drake.small_matrices import dot3, inverse_into, matrix_vector_into
+from gsp_drake.small_matrices import dot3, invert_into, matrix_vector_into
 
 
 def test_inverse_matches_numpy_and_needs_pivoting():
@@ -11,17 +11,18 @@ def test_inverse_matches_numpy_and_needs_pivoting():
     for _ in range(50):
         A = rng.normal(size=(6, 6))
         out = np.empty((6, 6))
-        inverse_into(A, out)
+        assert invert_into(A, out)
         np.testing.assert_allclose(out, np.linalg.inv(A), rtol=1e-9, atol=1e-12)
     A = np.eye(6)[::-1].copy()  # a zero on every diagonal place: no inverse without pivoting
-    inverse_into(A, out)
+    assert invert_into(A, out)
     np.testing.assert_array_equal(out, A.T)
 
 
 def test_a_singular_matrix_is_refused():
-    A = np.ones((6, 6))
-    with pytest.raises(ValueError, match="singular"):
-        inverse_into(A, np.empty((6, 6)))
+    assert not invert_into(np.ones((6, 6)), np.empty((6, 6)))
+    nearly = np.eye(6)
+    nearly[5, 5] = 1e-16  # a pivot below 1e-14 of the norm
+    assert not invert_into(nearly, np.empty((6, 6)))
 
 
 def test_products():

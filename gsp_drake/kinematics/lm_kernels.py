@@ -14,6 +14,7 @@ from numba import njit
 
 from gsp_drake.jacobian import leg_jacobian_rows
 from gsp_drake.kinematics.rotations import rotation_matrix_of
+from gsp_drake.small_matrices import invert_into
 
 
 @njit(cache=True)
@@ -205,50 +206,31 @@ def leg_jacobian_condition(pose, base, platform):
     """(‖J‖_F ‖J⁻¹‖_F, ‖J⁻¹‖_F) of the leg Jacobian J (``gsp_drake.jacobian``: rows
     [u_iᵀ, (R b_i × u_i)ᵀ], ṙ = J [v; ω]) at pose = (p, quaternion w-x-y-z): the Frobenius
     condition number (at least the 2-norm one, at most 6 times it) and the norm that bounds
-    how far leg-length errors move the pose, |δ[p; θ]| ≤ ‖J⁻¹‖ |δr|. Gauss-Jordan with partial
-    pivoting on the 6 x 6 (no LAPACK call: about a microsecond). inf where J is singular."""
+    how far leg-length errors move the pose, |δ[p; θ]| ≤ ‖J⁻¹‖ |δr|. J⁻¹ by
+    ``small_matrices.invert_into`` (no LAPACK call: about a microsecond). inf where J is
+    singular."""
     R = rotation_matrix_of(pose[3], pose[4], pose[5], pose[6])
     arms = np.empty((6, 3))
     for i in range(6):
         for k in range(3):
             arms[i, k] = R[k, 0] * platform[i, 0] + R[k, 1] * platform[i, 1] + \
                 R[k, 2] * platform[i, 2]
-    A = np.zeros((6, 12))  # [J | I], reduced to [I | J⁻¹]
+    J = np.empty((6, 6))
     lengths = np.empty(6)
-    leg_jacobian_rows(pose[:3], arms, base, A, lengths)
-    norm_j = 0.0
+    leg_jacobian_rows(pose[:3], arms, base, J, lengths)
     for i in range(6):
         if not lengths[i] > 0.0:
             return math.inf, math.inf
-        for j in range(6):
-            norm_j += A[i, j] * A[i, j]
-        A[i, 6 + i] = 1.0
-    scale = math.sqrt(norm_j)
-    for col in range(6):
-        pivot = col
-        for i in range(col + 1, 6):
-            if abs(A[i, col]) > abs(A[pivot, col]):
-                pivot = i
-        if not abs(A[pivot, col]) > 1e-14 * scale:
-            return math.inf, math.inf
-        if pivot != col:
-            for j in range(12):
-                A[col, j], A[pivot, j] = A[pivot, j], A[col, j]
-        d = A[col, col]
-        for j in range(12):
-            A[col, j] /= d
-        for i in range(6):
-            if i != col:
-                factor = A[i, col]
-                if factor != 0.0:
-                    for j in range(12):
-                        A[i, j] -= factor * A[col, j]
+    J_inverse = np.empty((6, 6))
+    if not invert_into(J, J_inverse):
+        return math.inf, math.inf
+    norm_j = 0.0
     norm_inv = 0.0
     for i in range(6):
-        for j in range(6, 12):
-            norm_inv += A[i, j] * A[i, j]
-    norm_inv = math.sqrt(norm_inv)
-    return scale * norm_inv, norm_inv
+        for j in range(6):
+            norm_j += J[i, j] * J[i, j]
+            norm_inv += J_inverse[i, j] * J_inverse[i, j]
+    return math.sqrt(norm_j) * math.sqrt(norm_inv), math.sqrt(norm_inv)
 
 
 @njit(cache=True)

@@ -20,7 +20,7 @@ from gsp_drake.geometry import GspGeometry
 from gsp_drake.jacobian import leg_jacobian_rows
 from gsp_drake.kinematics.rotations import rotation_matrix_of
 from gsp_drake.model.plant import add_gsp
-from gsp_drake.small_matrices import dot3, inverse_into, matrix_vector_into
+from gsp_drake.small_matrices import dot3, invert_into, matrix_vector_into
 
 
 @njit(cache=True)
@@ -264,7 +264,8 @@ def leg_space_kernel(p, quat, r_dot, base, platform, platform_inertia, platform_
     leg_jacobian_rows(p, rho, base, J, r)
     u = np.ascontiguousarray(J[:, :3])
     Jinv = np.empty((6, 6))
-    inverse_into(J, Jinv)
+    if not invert_into(J, Jinv):
+        raise ValueError("leg_space_kernel: the leg Jacobian is singular at this pose")
     twist = np.zeros(6)
     for j in range(6):
         for k in range(6):

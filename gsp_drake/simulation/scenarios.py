@@ -301,7 +301,8 @@ class ScenarioConfig:
                low_open=True)
         number("hardware.hold_damping_ratio", link.hold_damping_ratio, 0.0, 10.0)
         number("hardware.hold_integral", link.hold_integral, 0.0)
-        if link.hold_integral >= 2.0 * link.hold_damping_ratio * link.hold_frequency > 0:
+        if link.hold_integral > 0 and \
+                link.hold_integral >= 2.0 * link.hold_damping_ratio * link.hold_frequency:
             bad("hardware.hold_integral", link.hold_integral, "must be below 2 "
                 "hold_damping_ratio hold_frequency, or the hold loop is unstable")
         if self.controller is not None and not isinstance(self.controller, ControllerConfig):
