@@ -19,9 +19,10 @@ from gsp_drake.control.registry import (
     make_controller,
     read_parameters_file,
 )
-from gsp_drake.errors import shorten
+from gsp_drake.errors import ControllerFailure, shorten
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.hardware import commands as hardware_commands
+from gsp_drake.hardware.auth import write_key
 from gsp_drake.hardware.over_lcm import simulate_over_lcm
 from gsp_drake.model.sdf import default_sdf_path, write_sdf
 from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
@@ -167,19 +168,26 @@ def _simulate(args):
 
 def _hardware_sim(args):
     with refusals():
-        scenario, warning, settings = hardware_commands.prepare(args)
-    with hardware_commands.warned(warning), _link_failures():
-        hardware_commands.run_hardware_sim(scenario, out=Path(args.out),
-                                           wait=args.wait_for_controller, settings=settings)
+        ready = hardware_commands.prepare(args)
+    with hardware_commands.warned(ready.warnings), _link_failures():
+        hardware_commands.run_hardware_sim(ready.scenario, out=Path(args.out),
+                                           wait=args.wait_for_controller,
+                                           settings=ready.settings, key=ready.key)
 
 
 def _control(args):
     with refusals():
-        scenario, warning, settings = hardware_commands.prepare(args)
-        controller, name = hardware_commands.controller_of(args, scenario)
-    with hardware_commands.warned(warning), _link_failures():
-        hardware_commands.run_control(scenario, controller, name, out=Path(args.out),
-                                      wait=args.wait, settings=settings)
+        ready = hardware_commands.prepare(args)
+        controller, name = hardware_commands.controller_of(args, ready.scenario)
+    with hardware_commands.warned(ready.warnings), _link_failures():
+        hardware_commands.run_control(ready.scenario, controller, name, out=Path(args.out),
+                                      wait=args.wait, settings=ready.settings, key=ready.key)
+
+
+def _lcm_key(args):
+    with refusals():
+        path = write_key(args.file)
+    print(f"wrote a new key to {path} (mode 0600): give it to both programs, --key {path}")
 
 
 @contextlib.contextmanager
@@ -440,6 +448,10 @@ def build_parser() -> argparse.ArgumentParser:
         sub, positive_float=_positive_float)
     station.set_defaults(run=_hardware_sim)
     control.set_defaults(run=_control)
+    key = sub.add_parser("lcm-key", help="write a new key for the LCM link (32 random bytes "
+                         "as 64 hex characters, mode 0600)")
+    key.add_argument("file", metavar="FILE", help="the key file to create (not overwritten)")
+    key.set_defaults(run=_lcm_key)
     rep = sub.add_parser("reproduce", help="Cases 1-3 with all five controllers, and Case 4")
     rep.add_argument("--out", default="results")
     rep.add_argument("--fk-points", type=_positive_int, default=2000)
@@ -496,8 +508,10 @@ def main(argv: list[str] | None = None) -> int:
         argv: The arguments after ``gsp-drake``.
 
     Returns:
-        The exit status: 0 done; 1 a run that failed or diverged (one line says why); 2 a
-        refused input (one line names it); 130 / 143 interrupted by Ctrl-C / SIGTERM.
+        The exit status: 0 done; 1 a run that failed or diverged, or a controller that
+        failed while running (one line says why: ``ControllerFailure``); 2 a refused input,
+        or a controller whose ``__init__`` raised (one line names it); 130 / 143 interrupted
+        by Ctrl-C / SIGTERM.
     """
     try:
         args = build_parser().parse_args(argv)
@@ -512,6 +526,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gsp-drake: error: {shorten(str(error), 1000)}", file=sys.stderr)
         return 2
     except (RunDivergedError, RunFailedError) as failed:
+        print(f"gsp-drake: {shorten(str(failed), 1000)}", file=sys.stderr)
+        return 1
+    except ControllerFailure as failed:  # a user's controller raised or gave no six forces
         print(f"gsp-drake: {shorten(str(failed), 1000)}", file=sys.stderr)
         return 1
     except files.DiskFullError as error:

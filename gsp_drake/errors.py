@@ -13,6 +13,39 @@ class DivergenceError(RuntimeError):
         self.signal = signal
 
 
+class ControllerFailure(Exception):  # noqa: N818 (a failure, named as callers catch it)
+    """A controller's own code failed while running: its ``forces`` (or its periodic update)
+    raised, or gave anything but six finite numbers from finite inputs. Raised by the
+    ``LegController`` at the step it happens; not a divergence of the loop (``simulate`` does
+    not catch it), a bug of the controller. Its message is one line::
+
+        controller 'mypkg.control:Mine' failed at status 20 (t = 0.02 s): ValueError: boom
+
+    Attributes:
+        controller: the controller's reference (the registry's name, or its class name).
+        step: the control step it failed at, round(t / the loop's time step); None for a
+            controller outside a closed loop (no time step known).
+        t: the time it failed at (s).
+        problem: what went wrong ("ValueError: boom", "returned 3 forces, expected 6", ...).
+    """
+
+    def __init__(self, controller: str, step: int | None, t: float, problem: str):
+        self.controller, self.step, self.t, self.problem = controller, step, float(t), problem
+        where = f"t = {self.t:.6g} s" if step is None else \
+            f"status {step} (t = {self.t:.6g} s)"
+        super().__init__(f"controller {controller!r} failed at {where}: {problem}")
+
+    def __reduce__(self):  # picklable (a Dask worker sends it back) with its fields
+        return type(self), (self.controller, self.step, self.t, self.problem)
+
+
+def described(error: BaseException) -> str:
+    """``"TypeName: its message's first line"`` (the type alone for an empty message): a
+    user's code's error quoted in one line."""
+    name = type(error).__name__
+    return f"{name}: {one_line(error)}" if str(error).strip() else name
+
+
 MAX_VALUE_CHARS = 200  # a value quoted in a message is cut here (a YAML alias can be huge)
 
 

@@ -67,10 +67,20 @@ def _netns():
     return name
 
 
+def _key(folder):
+    """The link's key for this benchmark's runs (``gsp-drake lcm-key``): the programs sign
+    and check every message, as a lab's would, so its cost is in every figure."""
+    from gsp_drake.hardware.auth import write_key
+
+    path = Path(folder) / "link.key"
+    return str(path if path.exists() else write_key(path))
+
+
 def run_pair(netns, controller, duration, station_args, controller_args, folder):
-    """One run of the two programs; (the controller's timing, the station's timing, its
-    metrics)."""
-    common = ["--scenario", "complex_trajectory", "--duration", str(duration)]
+    """One run of the two programs (with the benchmark's key); (the controller's timing, the
+    station's timing, its metrics)."""
+    common = ["--scenario", "complex_trajectory", "--duration", str(duration), "--key",
+              _key(folder.parent)]
     gsp = ["ip", "netns", "exec", netns, sys.executable, "-m", "gsp_drake.cli"]
     with open(folder / "station.log", "w") as station_log, \
             open(folder / "control.log", "w") as control_log:
@@ -82,7 +92,8 @@ def run_pair(netns, controller, duration, station_args, controller_args, folder)
                                    stdout=control_log, stderr=subprocess.STDOUT)
         control_status = control.wait(timeout=duration + 120)
         station_status = station.wait(timeout=120)
-    if station_status != 0 or not (folder / "control" / "timing.json").exists():
+    if station_status not in (0, 1) or not (folder / "station" / "timing.json").exists() or \
+            not (folder / "control" / "timing.json").exists():
         raise RuntimeError(f"a run failed (station {station_status}, controller "
                            f"{control_status}): see {folder}")
     read = lambda path: json.loads(path.read_text())  # noqa: E731

@@ -6,10 +6,11 @@ import pytest
 
 from gsp_drake.cli import main
 from gsp_drake.control import LegController
+from gsp_drake.errors import ControllerFailure
 from gsp_drake.simulation import build_closed_loop, simulate
 from gsp_drake.simulation.estimator import FkEstimator
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
-from gsp_drake.study.cases import run_case, run_metrics
+from gsp_drake.study.cases import run_case
 from gsp_drake.study.paper import PAPER_CONTROLLERS
 
 ALL = PAPER_CONTROLLERS
@@ -95,15 +96,15 @@ class _NanAfter(LegController):
         return f if context.get_time() < 0.05 else f * np.nan
 
 
-def test_a_users_controller_swaps_in_and_a_nan_force_stops_the_run():
-    run = simulate(build_closed_loop(load_scenario("vertical_lift"), _NanAfter()))
-    assert run.status == "diverged"
-    assert run.failure.signal == "leg_forces" and run.failure.time == pytest.approx(0.05)
-    assert "leg_forces are not finite at t = 0.0500" in str(run.failure)
-    # The logs stop at the step before: no NaN in what was recorded.
-    assert run.signals["time"][-1] < 0.05 and np.all(np.isfinite(run.signals["leg_forces"]))
-    metrics, _ = run_metrics(run)
-    assert metrics["status"] == "diverged" and "average_tracking_error_m" not in metrics
+def test_a_users_controller_swaps_in_and_a_nan_force_from_finite_inputs_is_its_failure():
+    """NaN forces from finite leg errors: the controller failed (a bug of its law), not the
+    loop (tests/test_controller_failure.py has the rest; a NaN reading passed through is a
+    divergence: tests/test_faults.py)."""
+    loop = build_closed_loop(load_scenario("vertical_lift"), _NanAfter())
+    with pytest.raises(ControllerFailure, match=r"^controller '_NanAfter' failed at status 50 "
+                       r"\(t = 0.05 s\): returned non-finite forces \[nan, ") as failed:
+        simulate(loop)
+    assert failed.value.step == 50 and failed.value.t == pytest.approx(0.05)
 
 
 def test_fk_estimator_modes_agree_and_unreachable_lengths_stop(geometry, poses):

@@ -1,6 +1,8 @@
 """The LCM messages: the committed Python types are lcm-gen's output of the committed .lcm
 files, and what the station and the controller refuse of them."""
 
+import hashlib
+import hmac
 import os
 import shutil
 import subprocess
@@ -12,9 +14,9 @@ import numpy as np
 import pytest
 
 from gsp_drake import lcmtypes
-from gsp_drake.hardware.realtime import RealtimeSettings, realtime_settings
-from gsp_drake.lcmtypes import lcmt_gsp_command, lcmt_gsp_status
-from gsp_drake.simulation.lcm_link import (
+from gsp_drake.hardware.auth import KeyFileError, read_key, write_key
+from gsp_drake.hardware.commands import link_key
+from gsp_drake.hardware.messages import (
     FAULT_BITS,
     MODE_HOLD,
     MODE_RUN,
@@ -22,8 +24,11 @@ from gsp_drake.simulation.lcm_link import (
     decode_command,
     decode_status,
     encode_command,
+    encode_status,
     fault_names,
 )
+from gsp_drake.hardware.realtime import RealtimeSettings, realtime_settings
+from gsp_drake.lcmtypes import lcmt_gsp_command, lcmt_gsp_status
 
 TYPES = Path(lcmtypes.__file__).parent
 
@@ -65,38 +70,122 @@ def test_status_fields_and_fault_bits():
 
 def test_the_fast_codecs_are_the_generated_ones():
     data = encode_command(utime=12000, status_sequence=12, leg_forces=np.arange(6.0) - 2.5,
-                          mode=MODE_HOLD)
+                          mode=MODE_HOLD, session=-77, controller_id=2 ** 62)
     message = lcmt_gsp_command.decode(data)
     assert (message.utime, message.status_sequence, message.mode) == (12000, 12, MODE_HOLD)
+    assert (message.session, message.controller_id) == (-77, 2 ** 62)
     assert list(message.leg_forces) == list(np.arange(6.0) - 2.5)
+    assert message.auth == bytes(32)
     assert message.encode() == data
     status = lcmt_gsp_status()
+    status.auth = bytes(32)
     status.utime, status.sequence, status.fault_bits = 5000, 5, 0b101
+    status.session = 123
     status.leg_lengths = [1.1, 1.2, 1.3, 1.4, 1.5, 1.25]
     status.leg_velocities = [0.01 * k for k in range(6)]
     status.drive_currents = [-1.0, 2.0, 0.5, 0.0, 3.5, -2.25]
     status.cycle_count, status.missed_cycles = 5, 2
     decoded, why = decode_status(status.encode())
     assert why == ""
-    for field in lcmt_gsp_status.__slots__:
+    assert set(lcmt_gsp_status.__slots__) == {*decoded._fields, "auth"}
+    for field in decoded._fields:
         assert list(np.atleast_1d(getattr(decoded, field))) == list(
             np.atleast_1d(getattr(status, field))), field
+    assert encode_status(**{f: getattr(status, f) for f in decoded._fields
+                            if f != "cycle_count"}, cycle_count=5) == status.encode()
 
 
 def test_command_round_trip():
     data = encode_command(utime=12000, status_sequence=12, leg_forces=np.arange(6.0),
-                          mode=MODE_HOLD)
+                          mode=MODE_HOLD, session=5, controller_id=9)
     command, why = decode_command(data)
     assert why == ""
     assert (command.utime, command.status_sequence, command.mode) == (12000, 12, MODE_HOLD)
-    np.testing.assert_array_equal(command.leg_forces, np.arange(6.0))
-    assert not command.leg_forces.flags.writeable
+    assert (command.session, command.controller_id) == (5, 9)
+    assert command.leg_forces == tuple(np.arange(6.0))  # immutable
+
+
+def test_one_tag_computed_by_hand():
+    # The rule a platform's own driver implements: HMAC-SHA256(key, the message's LCM
+    # encoding with auth set to 32 zero bytes), written into auth.
+    key = bytes.fromhex("00112233445566778899aabbccddeeff" * 2)
+    message = lcmt_gsp_command()
+    message.utime, message.status_sequence, message.session = 7000, 7, -12345
+    message.controller_id, message.leg_forces, message.mode = 99, [1.5] * 6, MODE_RUN
+    message.auth = bytes(32)
+    unsigned = message.encode()
+    message.auth = hmac.new(key, unsigned, hashlib.sha256).digest()
+    signed = message.encode()
+    assert signed[-32:] == hmac.new(key, unsigned, hashlib.sha256).digest()
+    assert encode_command(utime=7000, status_sequence=7, session=-12345, controller_id=99,
+                          leg_forces=[1.5] * 6, key=key) == signed
+    assert decode_command(signed, key)[1] == ""
+    assert decode_command(signed, bytes(32)) == (None, "unauthenticated")
+    assert decode_command(unsigned, key) == (None, "unauthenticated")
+    tampered = bytearray(signed)
+    tampered[20] ^= 1  # one bit of the session
+    assert decode_command(bytes(tampered), key) == (None, "unauthenticated")
+    status = encode_status(utime=1000, sequence=1, session=4, leg_lengths=[1.2] * 6,
+                           leg_velocities=[0.0] * 6, drive_currents=[0.0] * 6, fault_bits=0,
+                           cycle_count=1, key=key)
+    assert status[-32:] == hmac.new(key, status[:-32] + bytes(32), hashlib.sha256).digest()
+    assert decode_status(status, key)[1] == ""
+    assert decode_status(status, bytes(32)) == (None, "unauthenticated")
+
+
+def test_key_files(tmp_path):
+    path = write_key(tmp_path / "link.key")
+    assert os.stat(path).st_mode & 0o777 == 0o600
+    text = path.read_text().strip()
+    assert len(text) == 64 and int(text, 16) >= 0
+    assert read_key(path) == bytes.fromhex(text)
+    with pytest.raises(KeyFileError, match="exists"):
+        write_key(path)
+    os.chmod(path, 0o640)
+    with pytest.raises(KeyFileError, match="chmod 600"):
+        read_key(path)
+    bad = tmp_path / "bad.key"
+    bad.write_text("abc\n")
+    os.chmod(bad, 0o600)
+    with pytest.raises(KeyFileError, match="64 hexadecimal"):
+        read_key(bad)
+    with pytest.raises(KeyFileError, match="No such file"):
+        read_key(tmp_path / "missing.key")
+    # Over udpm a key is needed unless --insecure (then a warning); memq needs none.
+    udpm = "udpm://239.255.76.67:7667?ttl=0"
+    with pytest.raises(ValueError, match="--key FILE"):
+        link_key(udpm, None, False)
+    assert link_key(udpm, None, True)[1].startswith("warning: --insecure")
+    assert link_key("memq://", None, False) == (None, "")
+    os.chmod(path, 0o600)
+    assert link_key(udpm, str(path), False) == (bytes.fromhex(text), "")
+
+
+def test_the_programs_refuse_a_udpm_bus_without_a_key_and_a_bad_key(tmp_path, capsys):
+    from gsp_drake.cli import main
+
+    assert main(["lcm-key", str(tmp_path / "k")]) == 0
+    assert "mode 0600" in capsys.readouterr().out
+    assert main(["lcm-key", str(tmp_path / "k")]) == 2
+    assert "exists" in capsys.readouterr().err
+    os.chmod(tmp_path / "k", 0o644)
+    for command in ("hardware-sim", "control"):
+        extra = ["--controller", "pd"] if command == "control" else []
+        assert main([command, "--scenario", "complex_trajectory", *extra,
+                     "--out", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err
+        assert "--key FILE" in err and "--insecure" in err and len(err.splitlines()) == 1
+        assert main([command, "--scenario", "complex_trajectory", *extra,
+                     "--out", str(tmp_path / "out"), "--key", str(tmp_path / "k")]) == 2
+        err = capsys.readouterr().err
+        assert "chmod 600" in err and len(err.splitlines()) == 1
 
 
 def _raw_command(forces, mode=MODE_RUN):
     message = lcmt_gsp_command()
     message.leg_forces = list(forces)
     message.mode = mode
+    message.auth = bytes(32)
     return message.encode()
 
 
@@ -122,6 +211,7 @@ def test_a_controller_never_sends_a_non_finite_force():
 
 def test_refused_statuses():
     status = lcmt_gsp_status()
+    status.auth = bytes(32)
     assert decode_status(status.encode())[1] == ""
     status.leg_lengths = [1.2] * 5 + [np.nan]
     assert decode_status(status.encode()) == (None, "non-finite readings")
@@ -136,7 +226,7 @@ def test_bus_urls():
     assert check_lcm_url("memq://") == ""
     with pytest.raises(ValueError, match="--allow-network"):
         check_lcm_url("udpm://239.255.76.67:7667?ttl=1")
-    assert "unauthenticated" in check_lcm_url("udpm://239.255.76.67:7667?ttl=1",
+    assert "leave this host" in check_lcm_url("udpm://239.255.76.67:7667?ttl=1",
                                               allow_network=True)
     for url, match in (("tcpq://localhost:7700", "scheme"), ("udpm://239.1.1.1", "port"),
                        ("udpm://239.1.1.1:7667?ttl=x", "invalid literal"),
@@ -150,7 +240,7 @@ def test_the_programs_refuse_a_bus_off_the_host(tmp_path, capsys):
 
     for command in ("hardware-sim", "control"):
         status = main([command, "--scenario", "complex_trajectory", "--out", str(tmp_path),
-                       "--lcm-url", "udpm://239.255.76.67:7667?ttl=1"])
+                       "--lcm-url", "udpm://239.255.76.67:7667?ttl=1", "--insecure"])
         assert status == 2
         assert "--allow-network" in capsys.readouterr().err
 

@@ -15,7 +15,7 @@ from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from gsp_drake.errors import DivergenceError, shorten
+from gsp_drake.errors import ControllerFailure, DivergenceError, described, shorten
 from gsp_drake.model.dynamics import LegSpaceTerms
 
 
@@ -205,6 +205,15 @@ class ControllerParameters:
 _SLOTS: dict[type, Mapping[str, int | slice]] = {}  # ControllerParameters.slots, per class
 
 
+def _one_line(array):
+    """Six forces on one line, as a list (numpy's print wraps and pads)."""
+    return f"[{', '.join(f'{v:.6g}' for v in np.ravel(array))}]"
+
+
+_FLOAT64 = np.dtype(float)  # the dtype of a law's forces that need no conversion
+_SIX = (6,)
+
+
 class LegController(LeafSystem):
     """Base class of the leg-force controllers: declares the shared ports; a subclass
     implements ``forces(context, e1, e2)`` and returns six forces (N).
@@ -239,6 +248,8 @@ class LegController(LeafSystem):
     """
 
     uses_model = True  # False: the closed loop leaves out the FK estimator and the model
+    registry_name: str | None = None  # the reference the registry built it by (failures say)
+    _status_period: float | None = None  # the loop's time step (bind_loop): failures' status
 
     def __init__(self, parameters: ControllerParameters | None = None):
         super().__init__()
@@ -262,6 +273,18 @@ class LegController(LeafSystem):
                 A=np.eye(6), B_rdot=np.zeros(6), C=np.zeros(6))))
         self.leg_forces_output = self.DeclareVectorOutputPort(
             "leg_forces", 6, self._calc_forces, prerequisites_of_calc={self.all_sources_ticket()})
+
+    def bind_loop(self, time_step: float) -> None:
+        """What the closed loop calls when it adds the controller to its controller stack.
+
+        Notes the time step (a ``ControllerFailure`` names the status, round(t / time_step)),
+        then calls ``bind_time_step``, which a subclass overrides.
+
+        Args:
+            time_step: the loop's period (s).
+        """
+        self._status_period = float(time_step)
+        self.bind_time_step(time_step)
 
     def bind_time_step(self, time_step: float) -> None:
         """Called with the loop's time step before the Diagram is built.
@@ -378,12 +401,60 @@ class LegController(LeafSystem):
 
     def _calc_forces(self, context, output):
         e1, e2 = self.errors(context)
-        f = self.forces(context, e1, e2)
+        try:
+            f = self.forces(context, e1, e2)
+        except (DivergenceError, ControllerFailure):  # an input's (the estimator's), or ours
+            raise
+        except Exception as error:
+            raise self._failure(context, described(error)) from error
+        # Every step: a float64 array of six (the shipped laws' forces) goes straight on;
+        # anything else is converted or refused (_six_forces). One sum checks finiteness.
+        if f.__class__ is not np.ndarray or f.shape != _SIX or f.dtype != _FLOAT64:
+            f = self._six_forces(context, f)
         if not math.isfinite(f.sum()):
-            raise DivergenceError(f"{type(self).__name__}: the controller's leg_forces are not "
-                           f"finite at t = {context.get_time():.4f} s: {f}",
-                           context.get_time(), "leg_forces")
+            self._non_finite(context, f, e1, e2)
         output.SetFromVector(f)
+
+    def _failure(self, context, problem):
+        """The ``ControllerFailure`` of ``problem`` at ``context``'s time."""
+        t = context.get_time()
+        period = self._status_period
+        return ControllerFailure(self.registry_name or type(self).__name__,
+                                 None if period is None else round(t / period), t, problem)
+
+    def _six_forces(self, context, f):
+        """``forces``' result as a float array of six, or a ``ControllerFailure`` saying what
+        it was instead."""
+        try:
+            raw = np.asarray(f)
+        except Exception:  # a sequence numpy cannot make an array of (ragged, ...)
+            raw = None
+        if raw is None or raw.dtype.kind not in "iuf":
+            raise self._failure(context, f"returned {shorten(f)}, expected 6 forces (numbers)")
+        if raw.shape != _SIX:
+            got = f"{raw.shape[0]} forces" if raw.ndim == 1 else \
+                f"one number ({shorten(f)})" if raw.ndim == 0 else \
+                f"forces of shape {raw.shape}"
+            raise self._failure(context, f"returned {got}, expected 6")
+        return raw.astype(float, copy=False)
+
+    def _non_finite(self, context, f, e1, e2):
+        """Forces whose sum is not finite: a divergence if the inputs were not finite either
+        (a dropped sensor's NaN passed through), else the controller's failure. (A sum that
+        overflowed of six finite forces passes.)"""
+        if np.isfinite(f).all():
+            return
+        inputs = [e1, e2]
+        if self.desired_leg_accelerations_input.HasValue(context):
+            inputs.append(self.desired_leg_accelerations_input.Eval(context))
+        if self.leg_space_dynamics_input.HasValue(context):
+            terms = self.dynamics(context)
+            inputs += [terms.A, terms.B_rdot, terms.C]
+        if all(np.isfinite(np.asarray(v, dtype=float)).all() for v in inputs):
+            raise self._failure(context, f"returned non-finite forces {_one_line(f)}")
+        raise DivergenceError(f"{type(self).__name__}: the controller's leg_forces are not "
+                              f"finite at t = {context.get_time():.4f} s: {_one_line(f)}",
+                              context.get_time(), "leg_forces")
 
     def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
         """The control law: what a subclass implements.
@@ -394,8 +465,10 @@ class LegController(LeafSystem):
             e2: ṙ - ṙ_g, the six leg-velocity errors (m/s).
 
         Returns:
-            The six leg forces (N, positive extends the leg); a non-finite force stops the
-            run as diverged.
+            The six leg forces (N, positive extends the leg): six finite numbers (an array,
+            or a list). Anything else, or an exception here, raises ``ControllerFailure``
+            naming the controller and the step; a non-finite force from non-finite inputs (a
+            dropped sensor's NaN) stops the run as diverged instead.
         """
         raise NotImplementedError
 
@@ -412,7 +485,7 @@ class PeriodicLegController(LegController):
             check_positive(period=period)
         self.period = None
         self._state = self.DeclareDiscreteState(BasicVector(initial))
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclareInitializationDiscreteUpdateEvent(self._guarded_initialize)
         if period is not None:
             self._declare_update(float(period))
         return self._state
@@ -423,7 +496,25 @@ class PeriodicLegController(LegController):
 
     def _declare_update(self, period):
         self.period = period
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._guarded_update)
+
+    def _guarded_update(self, context, discrete_state):
+        """``_update``, its errors a ``ControllerFailure`` (an input's divergence passes)."""
+        try:
+            return self._update(context, discrete_state)
+        except (DivergenceError, ControllerFailure):
+            raise
+        except Exception as error:
+            raise self._failure(context, f"in its update: {described(error)}") from error
+
+    def _guarded_initialize(self, context, discrete_state):
+        try:
+            return self._initialize(context, discrete_state)
+        except (DivergenceError, ControllerFailure):
+            raise
+        except Exception as error:
+            raise self._failure(context, f"in its initialization: {described(error)}") \
+                from error
 
     def _initialize(self, context, discrete_state):
         raise NotImplementedError

@@ -29,7 +29,7 @@ from gsp_drake.control.finite_time_smc import FiniteTimeSmcController, FiniteTim
 from gsp_drake.control.linear_smc import LinearSmcController, LinearSmcParameters
 from gsp_drake.control.pd import PdController, PdParameters
 from gsp_drake.control.super_twisting import SuperTwistingController, SuperTwistingParameters
-from gsp_drake.errors import one_line, shorten
+from gsp_drake.errors import described, one_line, shorten
 
 ENTRY_POINT_GROUP = "gsp_drake.controllers"
 NAME_PATTERN = re.compile(r"[a-z][a-z0-9_]*")  # snake_case: never mistaken for module:Class
@@ -155,10 +155,17 @@ class ControllerEntry:
             The controller (a new LeafSystem).
 
         Raises:
-            ValueError: an unknown or invalid parameter.
+            ValueError: an unknown or invalid parameter, or the class's ``__init__`` raised
+                ("controller NAME failed to build: TypeName: message").
         """
         values = self.parameters(**parameters)
-        return self.build() if values is None else self.build(values)
+        try:
+            controller = self.build() if values is None else self.build(values)
+        except Exception as error:  # the class's own __init__: one line naming it
+            raise ValueError(f"controller {self.name!r} failed to build: "
+                             f"{described(error)}") from error
+        controller.registry_name = self.name  # its failures name it as the user did
+        return controller
 
     @property
     def uses_model(self) -> bool:

@@ -4,6 +4,7 @@ where a Python subscription on Drake's ``DrakeLcm`` holds one and drops the rest
 of 5000 statuses lost at 1 kHz on loopback). In-process (``memq://``) it is the station's own
 ``DrakeLcm``, since a memq bus is an object, not an address."""
 
+import time
 from collections.abc import Callable
 
 import lcm
@@ -43,6 +44,13 @@ class Bus:
         if self._drake is not None:
             return self._drake.HandleSubscriptions(timeout_ms)
         handled = 0
-        while self._lcm.handle_timeout(timeout_ms if not handled else 0) > 0:
-            handled += 1
+        try:
+            while self._lcm.handle_timeout(timeout_ms if not handled else 0) > 0:
+                handled += 1
+        except OSError as error:
+            # A signal (Ctrl-C, SIGTERM) interrupts LCM's wait and it raises OSError before
+            # Python's handler runs: let the handler run now (it raises KeyboardInterrupt,
+            # which the programs handle: hold sent, files written); a real error stays one.
+            time.sleep(0)
+            raise OSError(f"the LCM bus {self.url} failed: {error}") from error
         return handled

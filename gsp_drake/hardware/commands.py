@@ -3,23 +3,30 @@
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.lcm import DrakeLcm
 
 from gsp_drake import files
 from gsp_drake.control.registry import make_controller, read_parameters_file
+from gsp_drake.hardware import preflight
+from gsp_drake.hardware.auth import read_key
 from gsp_drake.hardware.bus import Bus
-from gsp_drake.hardware.controller_program import ControllerNode, LinkLostError
+from gsp_drake.hardware.controller_program import (
+    ControllerNode,
+    ControllerStoppedError,
+    LinkLostError,
+)
+from gsp_drake.hardware.gate import LINK_STATUS
+from gsp_drake.hardware.messages import check_lcm_url
 from gsp_drake.hardware.realtime import RealtimeSettings, realtime_settings
 from gsp_drake.hardware.station_program import StationRun, build_hardware_station
 from gsp_drake.hardware.timing import Timing
 from gsp_drake.lcmtypes import lcmt_gsp_status
-from gsp_drake.simulation.lcm_link import LINK_STATUS, check_lcm_url
 from gsp_drake.simulation.scenarios import ScenarioConfig, load_scenario, scenario_names
 from gsp_drake.study import cases, plots
 
@@ -43,8 +50,8 @@ def add_common_arguments(parser: argparse.ArgumentParser, positive_float):
                         help="the LCM bus (default: the scenario's lcm_url, "
                              "udpm://239.255.76.67:7667?ttl=0)")
     parser.add_argument("--allow-network", action="store_true",
-                        help="allow a URL with ttl > 0 (traffic leaves this host, "
-                             "unauthenticated)")
+                        help="allow a URL with ttl > 0 (traffic leaves this host)")
+    add_key_arguments(parser)
     parser.add_argument("--duration", type=positive_float, default=None, metavar="T",
                         help="seconds of station time (default: the scenario's); give both "
                              "programs the same")
@@ -61,6 +68,34 @@ def add_common_arguments(parser: argparse.ArgumentParser, positive_float):
     parser.add_argument("--busy-wait", action="store_true",
                         help="spin between cycles instead of sleeping (no wake-up latency; "
                              "takes a whole CPU: pin it with --cpu)")
+
+
+def add_key_arguments(parser: argparse.ArgumentParser):
+    """--key and --insecure: the bus's shared key (or none, said so)."""
+    parser.add_argument("--key", metavar="FILE", default=None,
+                        help="the link's key file (gsp-drake lcm-key FILE writes one): every "
+                             "message is signed and checked with it; needed over udpm://")
+    parser.add_argument("--insecure", action="store_true",
+                        help="run over udpm:// without a key (any process on the host can "
+                             "then command the platform; a warning says so)")
+
+
+def link_key(url: str, key_file: str | None, insecure: bool) -> tuple[bytes | None, str]:
+    """The key for ``url`` and a warning line ("" for none): over udpm:// a key is needed
+    unless ``insecure``; memq:// (one process) needs none but may have one. ValueError (one
+    line) for a key file that cannot be used, or a udpm:// bus with neither."""
+    if key_file is not None:
+        if insecure:
+            raise ValueError("--key and --insecure: give one of them")
+        return read_key(key_file), ""
+    if url.startswith("memq"):
+        return None, ""
+    if not insecure:
+        raise ValueError(f"lcm_url = {url!r}: the bus is open to every process on this host: "
+                         "give --key FILE (gsp-drake lcm-key FILE writes one; give both "
+                         "programs the same) or --insecure")
+    return None, (f"warning: --insecure: the messages on {url} are not authenticated; any "
+                  "process on this host can read them and command the platform")
 
 
 def _non_negative(text):
@@ -108,20 +143,36 @@ def scenario_of(args) -> ScenarioConfig:
     return scenario.with_overrides(**changes) if changes else scenario
 
 
-def prepare(args) -> tuple[ScenarioConfig, str, RealtimeSettings]:
-    """What both programs check before anything runs: the scenario, the bus (ValueError for a
-    URL that leaves the host without --allow-network; the warning line otherwise), the
-    real-time settings and the output folder."""
+@dataclasses.dataclass
+class Prepared:
+    """What a program checked before it runs: the scenario, the key (None: none), the warning
+    lines to print at the start, the real-time settings."""
+
+    scenario: ScenarioConfig
+    key: bytes | None
+    warnings: list[str]
+    settings: RealtimeSettings
+
+
+def prepare(args) -> Prepared:
+    """What both programs check before anything runs, each refusal one line (ValueError): the
+    scenario; the bus (a URL that leaves the host without --allow-network, that LCM cannot
+    open, or with no multicast route here); the key (--key, or --insecure over udpm://); the
+    real-time settings (a CPU not available here); the output folder."""
     scenario = scenario_of(args)
-    warning = check_lcm_url(scenario.lcm_url, allow_network=args.allow_network)
+    warnings = [check_lcm_url(scenario.lcm_url, allow_network=args.allow_network)]
     if scenario.lcm_url.startswith("memq"):
         raise ValueError(f"lcm_url = {scenario.lcm_url!r}: memq:// is a bus inside one "
                          "process; the two programs need udpm:// (or run both in one "
                          "process: gsp-drake simulate --over-lcm)")
+    key, warning = link_key(scenario.lcm_url, args.key, args.insecure)
+    warnings.append(warning)
     settings = RealtimeSettings(cpu=args.cpu, helper_cpu=args.helper_cpu,
                                 priority=args.rt_priority, gc=args.gc, busy_wait=args.busy_wait)
+    preflight.check_cpus(cpu=args.cpu, helper_cpu=args.helper_cpu)
+    preflight.check_lcm_opens(scenario.lcm_url)
     files.writable_folder(args.out)
-    return scenario, warning, settings
+    return Prepared(scenario, key, [w for w in warnings if w], settings)
 
 
 def controller_of(args, scenario):
@@ -142,83 +193,116 @@ def _say(text):
     print(f"gsp-drake: {text}", flush=True)
 
 
+def _signal_name(stop: KeyboardInterrupt) -> str:
+    """"SIGTERM" for the CLI's ``Terminated``, else "SIGINT"."""
+    return "SIGTERM" if "SIGTERM" in getattr(stop, "signal_name", "") else "SIGINT"
+
+
 def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
-                     settings: RealtimeSettings) -> dict:
+                     settings: RealtimeSettings, key: bytes | None = None) -> dict:
     """The station program: waits for a controller, runs paced at real time, writes
-    ``station.json`` (``simulate``'s metrics), ``station.npz``, ``station.png`` and
-    ``timing.json`` in ``out``; returns the metrics. Ctrl-C / SIGTERM end the run early, the
-    files written all the same (then re-raised)."""
+    ``station.json`` (``simulate``'s metrics, its ``status`` in words), ``station.npz``,
+    ``station.png`` and ``timing.json`` in ``out``; returns the metrics. Ctrl-C / SIGTERM end
+    the run early, the files written all the same ("interrupted at t = ..."; then
+    re-raised); a run that diverged, or held for want of a valid command, ends in
+    ``LinkError`` after its files are written."""
     out = Path(out)
-    lcm = DrakeLcm(scenario.lcm_url)
-    hardware = build_hardware_station(scenario, lcm=lcm, realtime=True)
-    run = StationRun(hardware, count_bus=Bus(scenario.lcm_url))
+    hardware = build_hardware_station(scenario, realtime=True, key=key)
+    run = StationRun(hardware, bus=Bus(scenario.lcm_url))
     on_step = _watch(run)
-    _say(f"station: {scenario.name} on {scenario.lcm_url}: publishing status 0, waiting up to "
-         f"{wait:g} s for a controller (gsp-drake control --scenario ... on the same bus)")
+    _say(f"station: {scenario.name} on {scenario.lcm_url} ("
+         f"{'authenticated' if key is not None else 'NOT authenticated'}): publishing status "
+         f"0, waiting up to {wait:g} s for a controller (gsp-drake control --scenario ... on "
+         "the same bus)")
     interrupted = None
-    with realtime_settings(settings) as applied:
-        answered = run.start(wait=wait) if wait > 0 else run.start()
-        if not answered and wait > 0:
-            raise LinkError(f"no controller answered status 0 within {wait:g} s on "
-                            f"{scenario.lcm_url}: is gsp-drake control running on that bus?")
-        _say(f"station: running {scenario.duration:g} s at real time "
-             f"(settings {json.dumps(applied)})")
-        try:
-            run.run_realtime(scenario.duration, busy_wait=settings.busy_wait, on_step=on_step)
-        except KeyboardInterrupt as stop:
-            interrupted = stop
+    applied = {}
+    try:
+        with realtime_settings(settings) as applied:
+            answered = run.start(wait=wait) if wait > 0 else run.start()
+            if not answered and wait > 0:
+                raise LinkError(f"no controller answered status 0 within {wait:g} s on "
+                                f"{scenario.lcm_url}: is gsp-drake control running on that "
+                                "bus (with the same --key)?")
+            _say(f"station: running {scenario.duration:g} s at real time "
+                 f"(settings {json.dumps(applied)})")
+            run.run_realtime(scenario.duration, busy_wait=settings.busy_wait,
+                             on_step=on_step)
+    except KeyboardInterrupt as stop:
+        interrupted = stop
+        run.interrupted = _signal_name(stop)
     result, timing = run.finish()
     timing.notes.update(_switch_notes(applied))
-    metrics = write_station_outputs(result, timing, out, "station")
+    metrics = write_station_outputs(result, timing, out, "station", status=run.outcome())
+    others = timing.notes["other_controllers"]
+    refused = timing.notes["refused_total"] + timing.notes["dropped_over_rate"]
     _say(f"station: {metrics['status']} at t = {result.signals['time'][-1]:.3f} s "
          f"({timing.notes['stop_reason']}); {timing.cycles} cycles with a command, "
          f"{timing.on_time_share:.2%} answered in time, {timing.missed} held for want of a "
-         f"fresh one; wrote {out / 'station.json'}, station.npz, station.png, timing.json")
+         f"fresh one; {refused} messages refused"
+         f"{'; refused other controllers ' + ', '.join(others) if others else ''}; wrote "
+         f"{out / 'station.json'}, station.npz, station.png, timing.json")
     if interrupted is not None:
         raise interrupted
-    if metrics["status"] != "ok":
+    if result.status != "ok":
         raise LinkError(f"station: the run diverged at t = {metrics['diverged_at_s']:.4f} s "
-                        f"({metrics['signal']}): {metrics['message']}; the drives were "
-                        f"commanded past the platform's limits (wrote {out / 'station.json'})")
+                        f"({metrics['signal']}): {metrics['message']} (wrote "
+                        f"{out / 'station.json'})")
+    if metrics["status"] != "ok":
+        raise LinkError(f"station: {metrics['status']} (wrote {out / 'station.json'})")
     return metrics
 
 
 def _watch(run: StationRun):
-    """An ``on_step`` that says when the station starts and stops holding, and ends the run
-    on a ``stop`` command (one cached Eval a step)."""
-    gate = run.hardware.gate
-    gate_context = gate.GetMyContextFromRoot(run.context)
-    columns = {name: k for k, name in enumerate(LINK_STATUS)}
-    announced = {"hold": False}
+    """An ``on_step`` that says when the station starts and stops holding (and why), when
+    another controller is refused, and when a protective stop trips."""
+    decision = run.gate.decision
+    holding_at, protective_at, bits_at = (LINK_STATUS.index(name) for name in (
+        "holding", "protective_stop", "fault_bits"))
+    state = {"hold": False, "other": 0, "protective": False}
     no_command = lcmt_gsp_status.FAULT_NO_COMMAND
+    reader = run.reader
 
     def on_step(run):
-        link = gate.link_status_output.Eval(gate_context)
-        if link[columns["stop"]]:
-            run.stop_reason = "a stop command"
-            return False
-        holding = bool(link[columns["holding"]])
-        bits = int(link[columns["fault_bits"]])
-        if holding and not announced["hold"] and not bits & no_command:
-            announced["hold"] = True
+        holding = bool(decision[holding_at])
+        bits = int(decision[bits_at])
+        if decision[protective_at] and not state["protective"]:
+            state["protective"] = True
+            _say(f"station: t = {run.time:.3f} s: PROTECTIVE STOP (a leg beyond "
+                 "velocity_limit or within stroke_margin of an end): the drives hold until "
+                 "the controller re-arms them (hold, then run)")
+        elif not decision[protective_at] and state["protective"]:
+            state["protective"] = False
+            _say(f"station: t = {run.time:.3f} s: re-armed")
+        if holding and not state["hold"] and not bits & no_command:
+            state["hold"] = True
             why = "no fresh command (older than command_expire)" if bits & \
-                lcmt_gsp_status.FAULT_COMMAND_EXPIRED else "a hold command"
+                lcmt_gsp_status.FAULT_COMMAND_EXPIRED else "a hold command" if bits & \
+                lcmt_gsp_status.FAULT_HOLD_COMMANDED else "a protective stop"
             _say(f"station: t = {run.time:.3f} s: {why}: the drives hold the platform")
-        elif not holding and announced["hold"]:
-            announced["hold"] = False
+        elif not holding and state["hold"]:
+            state["hold"] = False
             _say(f"station: t = {run.time:.3f} s: fresh commands again: running")
+        others = reader.counts["refused_other_controller"]
+        if others and not state["other"]:
+            state["other"] = others
+            _say(f"station: t = {run.time:.3f} s: refusing another controller's commands "
+                 "(the session is owned)")
         return True
 
     return on_step
 
 
-def write_station_outputs(result, timing: Timing, out: Path, stem: str) -> dict:
+def write_station_outputs(result, timing: Timing, out: Path, stem: str, *,
+                          status: str = "ok") -> dict:
     """``stem``.npz, ``stem``.png, ``timing.json`` and, last, ``stem``.json (``simulate``'s
-    metrics plus ``link``: the station's counts and timing)."""
+    metrics plus ``link``: the station's counts and timing); ``status``: the station's
+    outcome in words (``StationRun.outcome``), which a run that did not diverge reports."""
     metrics, signals = cases.run_metrics(result)
+    if metrics["status"] == "ok":
+        metrics["status"] = status
     metrics["link"] = timing.to_dict()
     files.save_npz(out / f"{stem}.npz", **signals)
-    if metrics["status"] == "ok" and len(signals["time"]) > 2:
+    if result.status == "ok" and len(signals["time"]) > 2:
         plots.plot_run(signals, out / f"{stem}.png",
                        f"{result.loop.scenario.name}: station over LCM")
     files.write_json(out / "timing.json", timing.to_dict())
@@ -227,26 +311,31 @@ def write_station_outputs(result, timing: Timing, out: Path, stem: str) -> dict:
 
 
 def run_control(scenario: ScenarioConfig, controller, name: str, *, out: Path, wait: float,
-                settings: RealtimeSettings) -> dict:
+                settings: RealtimeSettings, key: bytes | None = None) -> dict:
     """The controller program: answers statuses until the station stops (exit 0) or the link
     breaks (``LinkError``, after sending ``hold``); writes ``control.json`` (tracking as the
-    controller saw it, its counts), ``control.npz`` and ``timing.json`` in ``out``."""
+    controller saw it, its counts), ``control.npz`` and ``timing.json`` in ``out``. Ctrl-C /
+    SIGTERM: sends ``hold``, writes its files, re-raised (exit 130 / 143)."""
     out = Path(out)
-    node = ControllerNode(scenario, controller, lcm=Bus(scenario.lcm_url), controller_name=name)
+    bus = Bus(scenario.lcm_url)
+    node = ControllerNode(scenario, controller, lcm=bus, controller_name=name, key=key)
     link = scenario.hardware
-    _say(f"control: {name} on {scenario.lcm_url}, waiting up to {wait:g} s for the station")
+    _say(f"control: {name} on {scenario.lcm_url} ("
+         f"{'authenticated' if key is not None else 'NOT authenticated'}), waiting up to "
+         f"{wait:g} s for the station")
     failure = interrupted = None
     started, announced = time.monotonic(), False
-    with realtime_settings(settings) as applied:
-        try:
+    applied = {}
+    try:
+        with realtime_settings(settings) as applied:
             timeout_ms = 0 if settings.busy_wait else 10
             while not node.station_stopping:
                 node.poll(timeout_ms)
                 now = time.perf_counter()
                 if node.last_received is None:
                     if time.monotonic() - started > wait:
-                        raise LinkLostError(f"no status from the station within {wait:g} s on "
-                                            f"{scenario.lcm_url}")
+                        raise LinkLostError(f"no status from the station within {wait:g} s "
+                                            f"on {scenario.lcm_url} (with the same --key?)")
                     continue
                 if not announced:
                     announced = True
@@ -256,25 +345,32 @@ def run_control(scenario: ScenarioConfig, controller, name: str, *, out: Path, w
                     node.send_hold()
                     raise LinkLostError(f"no status for {link.status_timeout:g} s "
                                         "(status_timeout): sent hold")
-        except LinkLostError as error:
-            failure = error
-        except KeyboardInterrupt as stop:
-            node.send_hold()
-            interrupted = stop
+    except LinkLostError as error:
+        failure = error
+    except KeyboardInterrupt as stop:
+        node.send_hold()
+        interrupted = stop
     timing = node.timing()
     timing.notes.update(_switch_notes(applied))
     metrics = node.metrics()
     if failure is not None:
-        metrics["status"] = "link lost"
+        metrics["status"] = "controller failed" if isinstance(
+            failure, ControllerStoppedError) else "link lost"
         metrics["message"] = str(failure)
+    elif interrupted is not None:
+        metrics["status"] = (f"interrupted at status {node.last_sequence} "
+                             f"({_signal_name(interrupted)}): sent hold")
     rows = node.rows()
     files.save_npz(out / "control.npz", **{k: np.asarray(v) for k, v in vars(rows).items()})
     files.write_json(out / "timing.json", timing.to_dict())
     files.write_json(out / "control.json", {**metrics, "timing": timing.to_dict()})
+    refused = sum(node.counts[k] for k in ("refused", "refused_unauthenticated",
+                                           "refused_session", "refused_ahead"))
     _say(f"control: {len(rows.time)} statuses answered, latency p50 "
          f"{_us(timing.latency_p50_s)} p99 {_us(timing.latency_p99_s)} max "
-         f"{_us(timing.latency_max_s)}, {timing.on_time_share:.2%} within the period; wrote "
-         f"{out / 'control.json'}, control.npz, timing.json")
+         f"{_us(timing.latency_max_s)}, {timing.on_time_share:.2%} within the period, "
+         f"{refused} statuses refused; wrote {out / 'control.json'}, control.npz, "
+         "timing.json")
     if interrupted is not None:
         raise interrupted
     if failure is not None:
@@ -294,8 +390,8 @@ def _us(seconds):
 
 
 @contextlib.contextmanager
-def warned(warning: str):
-    """Prints the bus warning (ttl > 0) before the run, to stderr."""
-    if warning:
+def warned(warnings: list[str]):
+    """Prints the bus's warnings (ttl > 0, --insecure) before the run, to stderr."""
+    for warning in warnings:
         print(f"gsp-drake: {warning}", file=sys.stderr, flush=True)
     yield

@@ -12,6 +12,13 @@ is counted and not stepped on. Statuses that arrive late (more than ``status_exp
 the one before it) or are missing (a gap in the sequence numbers) are counted;
 ``status_fault_limit`` of them in a row, or no status for ``status_timeout``, make the
 controller send ``hold`` and stop with a reason.
+
+It trusts only its station: a status must carry the key's tag (``hardware.auth``) and the
+session it joined (its first valid status's), and come after the last one it answered; one
+further ahead than the time since then allows (one sequence in lockstep) is refused and
+counted, as is one of another session or with a wrong tag. ``FAULT_STOPPING`` ends it only
+from such a status. Its commands carry the session, its own random ``controller_id`` and
+the tag.
 """
 
 import dataclasses
@@ -22,21 +29,24 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from gsp_drake.control.base import LegController
+from gsp_drake.errors import ControllerFailure
 from gsp_drake.hardware.bus import Bus
-from gsp_drake.hardware.timing import Timing, timing_from
-from gsp_drake.kinematics.trajectories import PoseTrajectory
-from gsp_drake.lcmtypes import lcmt_gsp_status
-from gsp_drake.simulation.closed_loop import run_steps
-from gsp_drake.simulation.controller_stack import add_controller_stack
-from gsp_drake.simulation.desired_trajectory import DesiredSamples
-from gsp_drake.simulation.lcm_link import (
+from gsp_drake.hardware.messages import (
     COMMAND_CHANNEL,
     MODE_HOLD,
     MODE_RUN,
     STATUS_CHANNEL,
     decode_status,
     encode_command,
+    new_identity,
+    utime_of,
 )
+from gsp_drake.hardware.timing import Timing, timing_from
+from gsp_drake.kinematics.trajectories import PoseTrajectory
+from gsp_drake.lcmtypes import lcmt_gsp_status
+from gsp_drake.simulation.closed_loop import run_steps
+from gsp_drake.simulation.controller_stack import add_controller_stack
+from gsp_drake.simulation.desired_trajectory import DesiredSamples
 from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.study.metrics import tracking_metrics
 
@@ -57,6 +67,15 @@ class _Settable:
 
 class LinkLostError(Exception):
     """The controller stopped: the link to its station broke (one line: why)."""
+
+
+class ControllerStoppedError(LinkLostError):
+    """The controller's own code failed (``failure``, a ``ControllerFailure``): hold was
+    sent."""
+
+    def __init__(self, failure: ControllerFailure):
+        super().__init__(f"{failure}: sent hold")
+        self.failure = failure
 
 
 @dataclasses.dataclass
@@ -81,8 +100,13 @@ class ControllerNode:
     paced at real time, so one that arrives late is counted (stepped in lockstep, none is)."""
 
     def __init__(self, scenario: ScenarioConfig, controller: LegController, *, lcm: Bus,
-                 controller_name: str = "", realtime: bool = True):
+                 controller_name: str = "", realtime: bool = True, key: bytes | None = None,
+                 controller_id: int | None = None):
         self.scenario = scenario
+        self.key = key
+        self.controller_id = new_identity() if controller_id is None else int(controller_id)
+        self.session: int | None = None  # joined at the first valid status
+        self._realtime = realtime
         self.controller_name = controller_name or type(controller).__name__
         self.lcm = lcm
         self.period = scenario.time_step
@@ -124,7 +148,8 @@ class ControllerNode:
         self._previous_arrival = 0.0
         self._first_utime = None
         self.counts = {"received": 0, "repeated": 0, "older": 0, "refused": 0, "late": 0,
-                       "missed": 0}
+                       "missed": 0, "refused_unauthenticated": 0, "refused_session": 0,
+                       "refused_ahead": 0}
         self._faults_in_row = 0
         self.station_stopping = False
         self.last_received = None
@@ -161,29 +186,44 @@ class ControllerNode:
         1 if it stepped on it, else 0."""
         start = time.perf_counter()
         self.counts["received"] += 1
-        self.last_received = received
-        status, why = decode_status(data)
-        if status is None:
-            self.counts["refused"] += 1
-            self._fault(f"a refused status ({why})")
+        status, why = decode_status(data, self.key)
+        if status is None:  # not the station's (no station sends these): counted, ignored
+            self.counts["refused_unauthenticated" if why == "unauthenticated" else
+                        "refused"] += 1
             return 0
-        if status.fault_bits & lcmt_gsp_status.FAULT_STOPPING:
-            self.station_stopping = True
+        if self.session is None:
+            self.session = status.session  # the station's session: joined
+        elif status.session != self.session:
+            self.counts["refused_session"] += 1  # another station's, or forged: ignored
+            return 0
         k = int(status.sequence)
         if k == self.last_sequence:  # the station's start: status 0 again until answered
             self.counts["repeated"] += 1
+            self.last_received = received
             if self._last_command:
                 self.lcm.publish(COMMAND_CHANNEL, self._last_command)
             return 0
         if k < self.last_sequence:
             self.counts["older"] += 1
             return 0
-        if self.station_stopping:
+        if self.last_sequence >= 0:
+            # Lost statuses (UDP) leave a gap the time since the last one explains; one
+            # further ahead is not the station's (or not yet due): refused, counted.
+            allowed = 1
+            if self._realtime:
+                allowed = max(1, int(round((received - self._previous_arrival) /
+                                           self.period)) + 1)
+            if k - self.last_sequence > allowed:
+                self.counts["refused_ahead"] += 1
+                return 0
+        self.last_received = received
+        if status.fault_bits & lcmt_gsp_status.FAULT_STOPPING:
+            self.station_stopping = True
             return 0
         if k >= len(self.record.time) - 1:
             raise LinkLostError(f"a status at t = {k * self.period:.3f} s, past the scenario's "
-                           f"{self.scenario.duration:g} s (give both programs the same "
-                           "--duration)")
+                                f"{self.scenario.duration:g} s (give both programs the same "
+                                "--duration)")
         # Late: more than status_expire after the status before it (the link stalled; the
         # two programs' clocks need not agree). Missing: a gap in the sequence numbers.
         faulty = False
@@ -198,17 +238,22 @@ class ControllerNode:
         context = self.context
         self._fixed_lengths.set_value(status.leg_lengths)
         self._fixed_velocities.set_value(status.leg_velocities)
-        if self.last_sequence < 0:
-            context.SetTime(t)
-            self.simulator.Initialize()
-        else:
-            # AdvanceTo first runs the events pending at the previous status's time (the
-            # stack's own updates), which read these legs, as in the direct loop (where the
-            # plant steps first); then it moves on to this status's time.
-            self.simulator.AdvanceTo(t)
-        forces = self._forces.Eval(context)
+        try:
+            if self.last_sequence < 0:
+                context.SetTime(t)
+                self.simulator.Initialize()
+            else:
+                # AdvanceTo first runs the events pending at the previous status's time (the
+                # stack's own updates), which read these legs, as in the direct loop (where
+                # the plant steps first); then it moves on to this status's time.
+                self.simulator.AdvanceTo(t)
+            forces = self._forces.Eval(context)
+        except ControllerFailure as failure:
+            self.send_hold()
+            raise ControllerStoppedError(failure) from None
         command = encode_command(utime=status.utime, status_sequence=k, leg_forces=forces,
-                                 mode=MODE_RUN)
+                                 mode=MODE_RUN, session=self.session,
+                                 controller_id=self.controller_id, key=self.key)
         self.lcm.publish(COMMAND_CHANNEL, command)
         published = time.perf_counter()
         self._last_command = command
@@ -238,11 +283,18 @@ class ControllerNode:
                            f"{self._fault_limit}): sent hold")
 
     def send_hold(self):
-        """Asks the station to hold the platform (answering the last status seen)."""
-        k = max(self.last_sequence, 0)
-        self.lcm.publish(COMMAND_CHANNEL, encode_command(
-            utime=int(round(k * self.period * 1e6)), status_sequence=k,
-            leg_forces=np.zeros(6), mode=MODE_HOLD))
+        """Asks the station to hold the platform (answering the last status answered; the
+        hold also releases the session). Nothing to send before a status was answered."""
+        if self.session is None or self.last_sequence < 0:
+            return
+        k = self.last_sequence
+        self.lcm.publish(COMMAND_CHANNEL, self.command(k, np.zeros(6), MODE_HOLD))
+
+    def command(self, k: int, forces, mode: int) -> bytes:
+        """A command of this controller answering status ``k`` (signed)."""
+        return encode_command(utime=utime_of(k, self.period), status_sequence=k,
+                              leg_forces=forces, mode=mode, session=self.session or 0,
+                              controller_id=self.controller_id, key=self.key)
 
     def rows(self) -> ControllerRecord:
         """The record up to the last answered status (views)."""
@@ -256,6 +308,8 @@ class ControllerNode:
         rows = self.rows()
         cycles = int(rows.sequence[-1] - rows.sequence[0] + 1) if len(rows.sequence) else 0
         notes = {f"statuses_{key}": value for key, value in self.counts.items()}
+        notes["controller_id"] = f"{self.controller_id & (2 ** 64 - 1):016x}"
+        notes["authenticated"] = self.key is not None
         if len(rows.compute_s):
             notes.update(compute_p50_s=float(np.percentile(rows.compute_s, 50)),
                          compute_p99_s=float(np.percentile(rows.compute_s, 99)))

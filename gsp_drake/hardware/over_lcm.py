@@ -11,7 +11,7 @@ from pydrake.lcm import DrakeLcm
 
 from gsp_drake.control.base import LegController
 from gsp_drake.hardware.bus import Bus
-from gsp_drake.hardware.controller_program import ControllerNode
+from gsp_drake.hardware.controller_program import ControllerNode, ControllerStoppedError
 from gsp_drake.hardware.station_program import StationRun, build_hardware_station
 from gsp_drake.hardware.timing import Timing
 from gsp_drake.simulation.closed_loop import Run, run_steps
@@ -32,33 +32,41 @@ class OverLcmRun:
 def simulate_over_lcm(scenario: ScenarioConfig, controller: LegController, *,
                       controller_name: str = "",
                       before_answer: Callable[[int, DrakeLcm], bool | None] | None = None,
-                      after_answer: Callable[[int, DrakeLcm], None] | None = None
+                      after_answer: Callable[[int, DrakeLcm], None] | None = None,
+                      key: bytes | None = None, session: int | None = None,
+                      controller_id: int | None = None
                       ) -> OverLcmRun:
     """Runs ``scenario`` with ``controller`` over an in-process LCM bus. ``before_answer(k,
     lcm)`` is called after the station has published status k and before the controller
     answers it (False: the controller does not answer, it is gone); ``after_answer(k, lcm)``
     after the answer. A test publishes its own messages there: the station's next step
-    receives them in that order, and keeps the newest."""
+    receives them in that order, and checks each. ``key``: sign and check the messages (as
+    the two programs over UDP do); ``session``, ``controller_id``: fixed ones (default
+    random)."""
     lcm = DrakeLcm("memq://")
-    station = StationRun(build_hardware_station(scenario, lcm=lcm))
-    station.watch_for_stop()
-    node = ControllerNode(scenario, controller, lcm=Bus(drake_lcm=lcm),
-                          controller_name=controller_name,
-                          realtime=False)
+    bus = Bus(drake_lcm=lcm)
+    station = StationRun(build_hardware_station(scenario, lcm=lcm, key=key), bus=bus,
+                         session=session)
+    node = ControllerNode(scenario, controller, lcm=bus, controller_name=controller_name,
+                          realtime=False, key=key, controller_id=controller_id)
 
     def pump():
         node.poll(0)  # one bus: delivers the station's commands and the controller's statuses
 
-    if not station.start(wait=5.0, pump=pump):
-        raise RuntimeError("the in-process controller did not answer the station's status 0")
-    for k in range(1, run_steps(scenario) + 1):
-        if not station.cycle(k):
-            break
-        if before_answer is None or before_answer(k, lcm) is not False:
-            node.poll(0)
-        if after_answer is not None:
-            after_answer(k, lcm)
-    run, station_timing = station.finish()
-    node.poll(0)
+    try:
+        if not station.start(wait=5.0, pump=pump):
+            raise RuntimeError("the in-process controller did not answer the station's "
+                               "status 0")
+        for k in range(1, run_steps(scenario) + 1):
+            if not station.cycle(k):
+                break
+            if before_answer is None or before_answer(k, lcm) is not False:
+                node.poll(0)
+            if after_answer is not None:
+                after_answer(k, lcm)
+        run, station_timing = station.finish()
+        node.poll(0)
+    except ControllerStoppedError as stopped:  # the controller's own code failed: one line
+        raise stopped.failure from None
     run.loop.controller_name = node.controller_name
     return OverLcmRun(run, station_timing, node.timing(), node)

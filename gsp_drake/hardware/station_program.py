@@ -1,24 +1,25 @@
 """``gsp-drake hardware-sim``: the station alone behind the LCM link, what a real platform's
 driver is. Every control period it publishes an ``lcmt_gsp_status`` on ``GSP_STATUS`` and
-applies the newest ``lcmt_gsp_command`` from ``GSP_COMMAND`` (``simulation.lcm_link``).
+applies the newest valid ``lcmt_gsp_command`` from ``GSP_COMMAND``.
 
-    receiver: LcmInterfaceSystem -- LcmSubscriberSystem(GSP_COMMAND) --> command_message
-    station:  command_message --> CommandGate --> station --> StatusSender
-              --> LcmPublisherSystem(GSP_STATUS, every period)
+    bus --> CommandReader (tags, session, owner, rate, expiry) --> CommandGate (compiled:
+    the command or the hold, the safety envelope) --> leg_force_command --> station
+    station readings --> status (signed) --> bus
 
-The receiver is a Diagram of its own, read once a cycle, whose newest message is set on the
-station's ``command_message`` input: Drake's subscriber takes a message in with an unrestricted
-update of a step of zero length, which in the station's Diagram set its whole state again and
-cost ~150 us of every 1 ms cycle (measured), and in its own costs ~20 us.
+The station's Diagram is the plant, its sensors and drives; the gate and the status are
+computed between its steps, in one compiled kernel and a few packed bytes (a Python
+``LeafSystem`` per cycle costs 10-30 us each, and a Drake subscriber keeps only the newest
+message, so a refused packet would displace a valid one). The forces go in through a
+fixed input and a ``PassThrough``, which the loggers read, as they read ``link_status``.
 
-A cycle k (``StationRun.cycle``) steps from t_(k-1) to t_k with the command read at the end of
-the cycle before, publishes status k, then reads the bus: the answers to status k-1, which
-had the whole period to come. So a command answering status k reaches the drives at step
-k+1 (one step of actuation delay, as on a real bus). Start: status 0 is published (again
-every 20 ms) until a controller answers it; the step at t_0 holds. End: at the duration or
-on a ``stop`` command; the last status has ``FAULT_STOPPING``. The status k goes out before
-the bus is read, so its fault bits are the gate's before this cycle's answers; the loggers
-sample after (``StationRun.log``).
+A cycle k (``StationRun.cycle``) steps from t_(k-1) to t_k with the decision made at the end
+of the cycle before, publishes status k, then reads the bus: the answers to status k-1, which
+had the whole period to come, and decides cycle k. So a command answering status k reaches
+the drives at step k+1 (one step of actuation delay, as on a real bus). Start: status 0 is
+published (again every 20 ms) until a controller answers it; the step at t_0 holds. End: at
+the duration, on the owner's ``stop`` command, or a divergence; the last status has
+``FAULT_STOPPING``. Status k's fault bits are the gate's at t_k before this cycle's answers,
+and the refusals since status k-1.
 """
 
 import dataclasses
@@ -28,13 +29,29 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.primitives import Multiplexer, PassThrough, VectorLogSink
 
 from gsp_drake.errors import DivergenceError
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.hardware.bus import Bus
+from gsp_drake.hardware.command_reader import CommandReader
+from gsp_drake.hardware.gate import (
+    COUNTS,
+    DECISION,
+    LINK_STATUS,
+    CommandGate,
+    GateParameters,
+    GateScratch,
+)
+from gsp_drake.hardware.messages import (
+    COMMAND_CHANNEL,
+    STATUS_CHANNEL,
+    RealtimeClock,
+    encode_status,
+    new_identity,
+    utime_of,
+)
 from gsp_drake.hardware.timing import Timing, timing_from
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.lcmtypes import lcmt_gsp_status
@@ -52,18 +69,6 @@ from gsp_drake.simulation.closed_loop import (
 from gsp_drake.simulation.desired_trajectory import DesiredSamples
 from gsp_drake.simulation.disturbance import PlatformDisturbance
 from gsp_drake.simulation.drives import DriveParameters
-from gsp_drake.simulation.lcm_link import (
-    COMMAND_CHANNEL,
-    LINK_STATUS,
-    STATUS_CHANNEL,
-    CommandGate,
-    CommandSerializer,
-    EncodedSerializer,
-    RealtimeClock,
-    Received,
-    StatusSender,
-    decode_command,
-)
 from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.simulation.station import LOOP_GAP_LIMIT_M, Station, add_station
 
@@ -76,27 +81,28 @@ ANSWER_WINDOW = 0.6
 # sleep costs ~200 us here (scripts/realtime_benchmark.py), and the CPU stays idle for the
 # rest of the wait (two processes spinning on two CPUs leave the kernel none).
 SPIN_BEFORE_DEADLINE = 0.3e-3
+# The station's readings, one vector: what the status carries and the gate reads.
+READINGS = {"leg_lengths": slice(0, 6), "leg_velocities": slice(6, 12),
+            "drive_currents": slice(12, 18), "status": slice(18, 30)}
 
 
 @dataclasses.dataclass
 class HardwareStation:
-    """The station's Diagram with its LCM systems, and what a run's metrics need (the same
-    attributes as a ``ClosedLoop``: ``collect_signals`` and ``cases.run_metrics`` read it).
-    ``desired``: the scenario's desired samples, for the metrics only (the station does not
-    use them: its controller has its own)."""
+    """The station's Diagram and what a run needs (the same attributes as a ``ClosedLoop``:
+    ``collect_signals`` and ``cases.run_metrics`` read it). ``desired``: the scenario's
+    desired samples, for the metrics only (the station does not use them: its controller has
+    its own). ``key``: the bus's key (None: no tags, memq:// or --insecure)."""
 
     diagram: Diagram
     station: Station
-    gate: CommandGate
-    sender: StatusSender
-    publisher: LcmPublisherSystem
+    gate_parameters: GateParameters
     desired: DesiredSamples
     loggers: dict[str, VectorLogSink]
     scenario: ScenarioConfig
     geometry: GspGeometry
-    lcm: DrakeLcm
+    lcm: DrakeLcm | None
     clock: RealtimeClock | None
-    receiver: Diagram  # LcmInterfaceSystem + LcmSubscriberSystem(GSP_COMMAND)
+    key: bytes | None = None
     controller_name: str = "over LCM"
 
     @property
@@ -123,10 +129,26 @@ def hold_inertia(geometry: GspGeometry, drives: DriveParameters | None) -> np.nd
     return 0.5 * (A + A.T)
 
 
-def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
-                           realtime: bool = False) -> HardwareStation:
-    """The station of ``scenario`` talking over ``lcm``; ``realtime``: count the cycles it
-    runs behind the wall clock (``missed_cycles`` in each status)."""
+def gate_parameters(scenario: ScenarioConfig, geometry: GspGeometry) -> GateParameters:
+    """The gate's numbers from the scenario's ``hardware`` section and the platform."""
+    link = scenario.hardware
+    return GateParameters(
+        period=scenario.time_step, command_expire=link.command_expire,
+        hold_inertia=hold_inertia(geometry, scenario_drives(scenario)),
+        hold_frequency=link.hold_frequency, hold_damping_ratio=link.hold_damping_ratio,
+        hold_integral=link.hold_integral, stroke_limits=tuple(geometry.stroke_limits),
+        force_limit=link.force_limit if link.force_limit is not None else
+        geometry.max_leg_force, velocity_limit=link.velocity_limit,
+        stroke_margin=link.stroke_margin)
+
+
+def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm | None = None,
+                           realtime: bool = False, key: bytes | None = None
+                           ) -> HardwareStation:
+    """The station of ``scenario``, its messages signed and checked with ``key``; ``lcm``:
+    an in-process bus (memq://) its runs use by default (over UDP a run is given a
+    ``Bus``); ``realtime``: count the cycles it runs behind the wall clock
+    (``missed_cycles`` in each status)."""
     geometry = scenario.load_geometry()
     h = scenario.time_step
     desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory), h,
@@ -134,167 +156,225 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm,
     check_within_stroke(desired, geometry, scenario)
     builder = DiagramBuilder()
     station = add_station(builder, scenario, geometry=geometry, drives=scenario_drives(scenario))
-    link = scenario.hardware
-    gate = builder.AddNamedSystem("command_gate", CommandGate(
-        period=h, command_expire=link.command_expire,
-        hold_inertia=hold_inertia(geometry, scenario_drives(scenario)),
-        hold_frequency=link.hold_frequency, hold_damping_ratio=link.hold_damping_ratio,
-        hold_integral=link.hold_integral))
-    builder.ExportInput(gate.command_message_input, "command_message")
-    builder.Connect(station.port("leg_lengths"), gate.leg_lengths_input)
-    builder.Connect(station.port("leg_velocities"), gate.leg_velocities_input)
-    builder.Connect(gate.leg_force_command_output, station.port("leg_force_command"))
-    clock = RealtimeClock() if realtime else None
-    sender = builder.AddNamedSystem("status_sender", StatusSender(
-        period=h, gap_limit=LOOP_GAP_LIMIT_M, clock=clock))
-    for name in ("leg_lengths", "leg_velocities", "drive_currents"):
-        builder.Connect(station.port(name), sender.GetInputPort(name))
-    builder.Connect(station.port("status"), sender.station_status_input)
-    builder.Connect(gate.link_status_output, sender.link_status_input)
-    publisher = builder.AddNamedSystem("status_publisher", LcmPublisherSystem(
-        STATUS_CHANNEL, EncodedSerializer(), lcm, publish_period=h))
-    builder.Connect(sender.status_message_output, publisher.get_input_port())
-    loggers = add_station_loggers(builder, scenario, station,
-                                  leg_forces=gate.leg_force_command_output,
-                                  extra={"link_status": gate.link_status_output}, forced=True)
+    forces = builder.AddNamedSystem("leg_force_command", PassThrough(6))
+    builder.ExportInput(forces.get_input_port(), "leg_force_command")
+    builder.Connect(forces.get_output_port(), station.port("leg_force_command"))
+    link_status = builder.AddNamedSystem("link_status", PassThrough(len(LINK_STATUS)))
+    builder.ExportInput(link_status.get_input_port(), "link_status")
+    readings = builder.AddNamedSystem("readings", Multiplexer([6, 6, 6, 12]))
+    for k, name in enumerate(READINGS):
+        builder.Connect(station.port(name), readings.get_input_port(k))
+    builder.ExportOutput(readings.get_output_port(), "readings")
+    loggers = add_station_loggers(builder, scenario, station, leg_forces=forces.get_output_port(),
+                                  extra={"link_status": link_status.get_output_port()},
+                                  forced=True)
     diagram = builder.Build()
     diagram.set_name(f"hardware_station_{scenario.name}")
-    receiver = DiagramBuilder()
-    interface = receiver.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
-    subscriber = receiver.AddNamedSystem("command_subscriber", LcmSubscriberSystem(
-        COMMAND_CHANNEL, CommandSerializer(), interface))
-    receiver.ExportOutput(subscriber.get_output_port(), "command_message")
-    receiver = receiver.Build()
-    receiver.set_name("command_receiver")
-    return HardwareStation(diagram, station, gate, sender, publisher, desired, loggers,
-                           scenario, geometry, lcm, clock, receiver)
+    clock = RealtimeClock() if realtime else None
+    return HardwareStation(diagram, station, gate_parameters(scenario, geometry), desired,
+                           loggers, scenario, geometry, lcm, clock, key)
+
+
+class _Settable:
+    """A fixed input's vector, written in place (``GetMutableData`` marks what depends on it
+    out of date; the values go straight into the vector's memory)."""
+
+    def __init__(self, fixed):
+        self._fixed = fixed
+        self.values = fixed.GetMutableData().get_mutable_value().get_mutable_value()
+
+    def touch(self):
+        self._fixed.GetMutableData()
+
+
+@dataclasses.dataclass
+class Hold:
+    """An interval the station held for want of a valid command (after the first one): from
+    ``start_s`` to ``end_s`` (None: to the end), and why ("expired", "protective stop")."""
+
+    start_s: float
+    end_s: float | None
+    reason: str
 
 
 class StationRun:
-    """One run of a ``HardwareStation``: ``start`` (publish status 0 and wait for a
-    controller's answer), then ``advance_to`` (stepped, e.g. over memq) or ``run_realtime``,
-    then ``finish`` (the last status, the run's signals and timing)."""
+    """One run of a ``HardwareStation`` on ``bus``: ``start`` (publish status 0 and wait for
+    a controller's answer), then ``cycle``/``advance_to`` (stepped, e.g. over memq) or
+    ``run_realtime``, then ``finish`` (the last status, the run's signals and timing).
+    ``session``: the station's session (default: a random one)."""
 
     def __init__(self, hardware: HardwareStation, context: Context | None = None, *,
-                 count_bus: Bus | None = None):
+                 bus: Bus | None = None, session: int | None = None):
         self.hardware = hardware
+        scenario = hardware.scenario
+        self.period = h = scenario.time_step
         self.context = context or hardware.default_context()
         self.simulator = Simulator(hardware.diagram, self.context)
-        ApplySimulatorConfig(hardware.scenario.simulator_config, self.simulator)
-        self._receiver_context = hardware.receiver.CreateDefaultContext()
-        self._receiver = Simulator(hardware.receiver, self._receiver_context)
-        self._receiver_time = 0.0
-        self._newest = hardware.receiver.GetOutputPort("command_message")
-        self._command = hardware.diagram.GetInputPort("command_message").FixValue(
-            self.context, Received())
+        ApplySimulatorConfig(scenario.simulator_config, self.simulator)
+        diagram = hardware.diagram
+        self._forces = _Settable(diagram.GetInputPort("leg_force_command").FixValue(
+            self.context, np.zeros(6)))
+        self._link = _Settable(diagram.GetInputPort("link_status").FixValue(
+            self.context, np.zeros(len(LINK_STATUS))))
+        self._readings_port = diagram.GetOutputPort("readings")
         self._loggers = [(logger, logger.GetMyContextFromRoot(self.context))
                          for logger in hardware.loggers.values()]
-        self._answered = False
-        self._commands = 0
-        self._commands_read = 0  # self._commands at the last subscriber step
-        self._seen_serial = 0  # the subscriber's newest message, last seen
-        self._waiting: list[Received] = []  # messages not yet set on the input, in order
-        self._refused: dict[str, int] = {}
-        # A second subscription (Drake's subscriber keeps the newest message only): counts
-        # every command, refusals by reason, and tells the start that a controller answered.
-        # Over UDP on a bus of its own (``count_bus``: a DrakeLcm Python subscription holds
-        # one message between reads), pumped every cycle.
-        self._count_bus = count_bus
-        if count_bus is not None:
-            count_bus.subscribe(COMMAND_CHANNEL, self._on_command)
-        else:
-            hardware.lcm.Subscribe(COMMAND_CHANNEL, self._on_command)
+        self.bus = bus or Bus(drake_lcm=hardware.lcm)
+        self.session = new_identity() if session is None else int(session)
+        link = scenario.hardware
+        self.reader = CommandReader(key=hardware.key, session=self.session, period=h,
+                                    max_rate=link.max_command_rate,
+                                    release_cycles=int(round(link.controller_release / h)))
+        self.bus.subscribe(COMMAND_CHANNEL, self.reader.on_message)
+        self.gate = CommandGate(hardware.gate_parameters)
+        self._scratch = GateScratch()
+        self._offsets = np.asarray(hardware.geometry.leg_reading_offsets, dtype=float)
+        self._readings = np.zeros(30)
+        self._true_lengths = np.zeros(6)
+        self._gap_limit = LOOP_GAP_LIMIT_M
+        self._clock = hardware.clock
+        self.published = -1  # the last status sent
+        self._last_status = b""
+        self._decided_cycle = -1
+        self._stop = False
         self.failure: DivergenceError | None = None
         self.stop_reason = ""
+        self.interrupted = ""  # "SIGINT", "SIGTERM": the run was cut by a signal
         self.wall_time_s = 0.0
         self.cycle_s = np.zeros(0)  # the paced cycles' wall times (run_realtime)
         self.applied_at_step = np.zeros(0)  # the sequence each paced step applied
-
-    def _on_command(self, data):
-        self._commands += 1
-        command, why = decode_command(data)
-        if command is None:
-            self._refused[why] = self._refused.get(why, 0) + 1
-        elif not self._answered:
-            self._answered = command.status_sequence == 0
-
-    def _count(self):
-        if self._count_bus is not None:
-            self._count_bus.handle(0)
+        self.holds: list[Hold] = []
+        self._started = False  # a first valid command was applied
 
     @property
     def time(self) -> float:
         return self.context.get_time()
 
-    def start(self, *, wait: float | None = None, pump=None) -> bool:
-        """Initializes (publishes status 0) and waits up to ``wait`` s of wall time (None:
-        don't wait) for a command answering it, publishing status 0 again every 20 ms;
-        ``pump()`` (default: this LCM's ``HandleSubscriptions``) delivers messages. True if a
-        controller answered."""
-        self._receiver.Initialize()
+    def _read_station(self):
+        """The readings at the context's time, and the true leg lengths (reading + offset)."""
+        self._readings[:] = self._readings_port.Eval(self.context)
+        np.add(self._readings[:6], self._offsets, out=self._true_lengths)
+
+    def _publish_status(self, k: int, *, stopping: bool = False):
+        """Status ``k`` from the readings: the gate's bits at t_k before this cycle's answers
+        (a provisional decision, not kept), the refusals since the last status, the drives'
+        current limits and the loop-closure gaps, signed."""
+        scratch = self._scratch
+        scratch.candidate[0] = 0.0
+        self.gate.decide(k, scratch.candidate, self._true_lengths, self._readings[6:12],
+                         into=scratch)
+        r = self._readings
+        bits = int(scratch.decision[0]) | self.reader.take_status_flags()
+        if r[24:30].max() > 0.5:
+            bits |= lcmt_gsp_status.FAULT_CURRENT_LIMITED
+        if not r[18:24].max() <= self._gap_limit:
+            bits |= lcmt_gsp_status.FAULT_LOOP_GAP
+        if stopping:
+            bits |= lcmt_gsp_status.FAULT_STOPPING
+        missed = self._clock.missed(k * self.period, k, self.period) if self._clock else 0
+        values = r.tolist()
+        data = encode_status(utime=utime_of(k, self.period), sequence=k, session=self.session,
+                             leg_lengths=values[0:6], leg_velocities=values[6:12],
+                             drive_currents=values[12:18], fault_bits=bits, cycle_count=k,
+                             missed_cycles=missed, key=self.hardware.key)
+        self.bus.publish(STATUS_CHANNEL, data)
+        self._last_status = data
+        self.published = max(self.published, k)
+
+    def _decide(self, k: int, *, answering_at_most: int, look_again: bool = False) -> bool:
+        """Reads the bus and decides cycle ``k`` (the step from t_k) with the newest valid
+        answer to a status up to ``answering_at_most``; ``look_again``: a last look before
+        the step, which decides again only if a newer valid answer came. True if it
+        decided."""
+        reader = self.reader
+        if not look_again:
+            reader.new_cycle()
+        self.bus.handle(0)
+        candidate = reader.read(k, answering_at_most=answering_at_most,
+                                published=self.published)
+        if look_again and not candidate[0]:
+            return False
+        gate = self.gate
+        gate.decide(k, candidate, self._true_lengths, self._readings[6:12], reader.flags)
+        self._forces.values[:] = gate.force
+        self._forces.touch()
+        link = self._link.values
+        link[:len(DECISION)] = gate.decision
+        counts = reader.counts
+        link[len(DECISION):] = [counts[name] for name in COUNTS]
+        self._link.touch()
+        self._decided_cycle = k
+        self._stop = bool(gate.decision[4])
+        return True
+
+    def start(self, *, wait: float | None = None, pump: Callable[[], None] | None = None
+              ) -> bool:
+        """Initializes (decides the step at t_0: a hold; publishes status 0) and waits up to
+        ``wait`` s of wall time (None: don't wait) for a valid command answering it,
+        publishing status 0 again every 20 ms; ``pump()`` (default: the bus's ``handle``)
+        delivers messages. True if a controller answered."""
         self.simulator.Initialize()
+        self._read_station()
+        self._publish_status(0)
+        self._decide(0, answering_at_most=-1)
         self.log()  # t_0: no command yet, the step at t_0 holds
         if wait is None:
-            return self._answered
+            return self.reader.answered_zero
         deadline = time.monotonic() + wait
-        publisher = self.hardware.publisher
-        publisher_context = publisher.GetMyContextFromRoot(self.context)
-        while not self._answered:
+        while True:
             if pump is not None:
                 pump()
-            else:
-                self.hardware.lcm.HandleSubscriptions(int(HANDSHAKE_PERIOD_S * 1000))
-            self._count()
-            if self._answered or time.monotonic() > deadline:
+            self.bus.handle(int(HANDSHAKE_PERIOD_S * 1000) if pump is None else 0)
+            self.reader.read(0, answering_at_most=-1, published=0)
+            self.reader.new_cycle()
+            if self.reader.answered_zero or time.monotonic() > deadline:
                 break
-            publisher.ForcedPublish(publisher_context)
-        return self._answered
-
-    def read_bus(self, *, answering_at_most: int | None = None):
-        """Delivers what has arrived on the bus to Drake's subscriber (its Diagram's step) and
-        sets the newest message on the station's ``command_message`` input; with
-        ``answering_at_most``, not a command answering the status after it, the one just
-        published: that one waits, in arrival order with what came after it, for its own
-        cycle's read (one step of delay, whatever the timing; the subscriber itself keeps
-        only the newest message, so a quick controller's next answer would replace it).
-        Over UDP, the counting bus (``count_bus``, on the same group) is read first: when it
-        saw no command since the last read, the subscriber's step is skipped (it would find
-        nothing: a packet reaches both sockets in one send), which saves ~60 us a cycle."""
-        new = True
-        if self._count_bus is not None:
-            self._count_bus.handle(0)
-            new = self._commands != self._commands_read
-            self._commands_read = self._commands
-        if new:
-            self._receiver_time += 1e-6  # any later time: a step pumps the bus once or more
-            self._receiver.AdvanceTo(self._receiver_time)
-            received = self._newest.Eval(self._receiver_context)
-            if received.serial != self._seen_serial:
-                self._seen_serial = received.serial
-                self._waiting.append(received)
-        chosen = -1
-        for i, received in enumerate(self._waiting):
-            if answering_at_most is not None and received.command is not None and \
-                    received.command.status_sequence == answering_at_most + 1:
-                break  # an answer to a status not yet due: it and what came after wait
-            chosen = i
-        if chosen < 0:
-            return
-        received = self._waiting[chosen]
-        del self._waiting[:chosen + 1]
-        self._command.GetMutableData().set_value(received)
+            self.bus.publish(STATUS_CHANNEL, self._last_status)
+            if pump is not None:
+                time.sleep(0)
+        return self.reader.answered_zero
 
     def cycle(self, k: int) -> bool:
-        """Cycle ``k`` (from 1): steps from t_(k-1) to t_k with the command read at the end of
-        the cycle before, publishes status k, then reads the bus (the answers to status k-1,
-        which had the whole period; an answer to status k, from a controller quicker than
-        this read, waits for the next cycle: one step of delay, whatever the timing). False
-        once the run has ended."""
-        if not self.advance_to(k * self.hardware.scenario.time_step):
+        """Cycle ``k`` (from 1): steps from t_(k-1) to t_k with the decision of the cycle
+        before, publishes status k, then reads the bus (the answers to status k-1, which had
+        the whole period; an answer to status k, from a controller quicker than this read,
+        waits for the next cycle: one step of delay, whatever the timing) and decides cycle
+        k. False once the run has ended (diverged, or the owner's stop)."""
+        if not self.advance_to(k * self.period):
             return False
-        self.read_bus(answering_at_most=k - 1)
+        try:
+            self._read_station()  # the loop-closure watchdog checks the gaps here
+        except DivergenceError as error:
+            self.failure = error
+            self.stop_reason = f"diverged: {error}"
+            return False
+        self._publish_status(k)
+        self._decide(k, answering_at_most=k - 1)
+        self._note_hold(k)
         self.log()
+        if self._stop:
+            self.stop_reason = "a stop command"
+            return False
         return True
+
+    def _note_hold(self, k: int):
+        """Keeps the intervals the station held for want of a valid command (after the
+        first one it applied)."""
+        decision = self.gate.decision
+        holding = decision[3] != 0.0
+        if not self._started:
+            self._started = not holding
+            return
+        bits = int(decision[0])
+        wanting = holding and (bits & lcmt_gsp_status.FAULT_PROTECTIVE_STOP or not bits & (
+            lcmt_gsp_status.FAULT_HOLD_COMMANDED | lcmt_gsp_status.FAULT_STOPPING))
+        open_hold = self.holds and self.holds[-1].end_s is None
+        if wanting and not open_hold:
+            reason = "protective stop" if bits & lcmt_gsp_status.FAULT_PROTECTIVE_STOP \
+                else "no valid command"
+            self.holds.append(Hold(k * self.period, None, reason))
+        elif not wanting and open_hold:
+            self.holds[-1].end_s = k * self.period
 
     def log(self):
         """Samples the loggers (after the bus is read: a sample at t_k shows the command the
@@ -303,38 +383,42 @@ class StationRun:
             logger.ForcedPublish(context)
 
     def advance_to(self, t: float) -> bool:
-        """Steps to ``t``; False once the run has ended (diverged or stopped)."""
+        """Steps to ``t`` with the decision made (the gate's state moves on with it); False
+        once the run has ended (diverged or stopped)."""
         if self.failure is not None or self.stop_reason:
             return False
+        self.gate.commit()
         start = time.perf_counter()
         try:
-            status = self.simulator.AdvanceTo(t)
+            self.simulator.AdvanceTo(t)
         except DivergenceError as error:
             self.failure = error
             self.stop_reason = f"diverged: {error}"
             return False
+        except RuntimeError as error:  # the plant's own solver gave up: a divergence too
+            self.failure = DivergenceError(
+                f"the plant's step failed at t = {self.time:.4f} s: {error}".splitlines()[0],
+                self.time, "plant")
+            self.stop_reason = f"diverged: {self.failure}"
+            return False
         finally:
             self.wall_time_s += time.perf_counter() - start
-        if status.reason() == status.ReturnReason.kReachedTerminationCondition:
-            self.stop_reason = "a stop command"
-            return False
         return True
 
     def run_realtime(self, duration: float, *, busy_wait: bool = False,
                      on_step: Callable[["StationRun"], bool] | None = None):
-        """Runs to ``duration`` paced at real time, ending early on a stop command or a
-        divergence: cycle k (``cycle``) starts at wall time t_(k-1), steps to t_k, publishes
-        status k and reads the answers to status k-1 (which had the whole period); just before
-        the step, a last read takes an answer to status k-2 that came late. A cycle
-        starts at least ``ANSWER_WINDOW`` periods after the status before it (after a late
-        cycle the station's time slips, a missed cycle, rather than run the next one before
-        its controller could answer). It sleeps until
-        ``SPIN_BEFORE_DEADLINE`` before a cycle is due and spins the rest; ``busy_wait``: spin
-        through the whole wait (a CPU of its own; see scripts/realtime_benchmark.py).
-        ``on_step(run)`` after each cycle (outside Drake's per-step events, which the
-        station's message steps multiply): False ends the run."""
-        h = self.hardware.scenario.time_step
-        clock = self.hardware.clock or RealtimeClock()
+        """Runs to ``duration`` paced at real time, ending early on a stop command, a
+        divergence or ``stop_requested``: cycle k (``cycle``) starts at wall time t_(k-1),
+        steps to t_k, publishes status k and reads the answers to status k-1 (which had the
+        whole period); just before the step, a last look takes an answer to status k-2 that
+        came late. A cycle starts at least ``ANSWER_WINDOW`` periods after the status before
+        it (after a late cycle the station's time slips, a missed cycle, rather than run the
+        next one before its controller could answer). It sleeps until
+        ``SPIN_BEFORE_DEADLINE`` before a cycle is due and spins the rest; ``busy_wait``:
+        spin through the whole wait (a CPU of its own; see scripts/realtime_benchmark.py).
+        ``on_step(run)`` after each cycle: False ends the run."""
+        h = self.period
+        clock = self._clock or RealtimeClock()
         clock.start()
         sleep, now = time.sleep, time.perf_counter
         published = -np.inf
@@ -343,10 +427,7 @@ class StationRun:
         # What each step applies, read as it starts (after the last look): the logs sample
         # after a cycle's read, before the last look can take a late answer.
         self.applied_at_step = applied = np.full(steps, np.nan)
-        gate = self.hardware.gate
-        gate_context = gate.GetMyContextFromRoot(self.context)
-        link_status = gate.link_status_output
-        applied_index = LINK_STATUS.index("applied_sequence")
+        decision = self.gate.decision
         for k in range(1, steps + 1):
             deadline = clock.wall_of(k - 1, h)
             earliest = published + ANSWER_WINDOW * h
@@ -360,9 +441,11 @@ class StationRun:
                 pass
             # A last look for a late answer to status k-2 before the step that applies it.
             started = now()
-            self.read_bus(answering_at_most=k - 2)
-            self._count()
-            applied[k - 1] = link_status.Eval(gate_context)[applied_index]
+            self._decide(k - 1, answering_at_most=k - 2, look_again=True)
+            applied[k - 1] = decision[1]
+            if self._stop:
+                self.stop_reason = "a stop command"
+                break
             if not self.cycle(k):
                 break
             published = now()
@@ -370,35 +453,40 @@ class StationRun:
             if on_step is not None and not on_step(self):
                 break
 
-    def watch_for_stop(self):
-        """Ends ``advance_to`` at the step a ``stop`` command arrives (a Simulator monitor)."""
-        gate = self.hardware.gate
-        gate_context = gate.GetMyContextFromRoot(self.context)
-        stop = LINK_STATUS.index("stop")
-
-        def monitor(root_context):
-            if gate.link_status_output.Eval(gate_context)[stop]:
-                return EventStatus.ReachedTermination(gate, "stop commanded")
-            return EventStatus.DidNothing()
-
-        self.simulator.set_monitor(monitor)
-
-    def publish_last_status(self):
-        """The last status: the current one with ``FAULT_STOPPING`` (a controller ends on it)."""
-        sender = self.hardware.sender
-        message = lcmt_gsp_status.decode(
-            sender.status_message_output.Eval(sender.GetMyContextFromRoot(self.context)))
-        message.fault_bits |= lcmt_gsp_status.FAULT_STOPPING
-        self.hardware.lcm.Publish(STATUS_CHANNEL, message.encode())
-
     def finish(self) -> tuple[Run, Timing]:
-        """The run (signals up to where it stopped, status ok or diverged) and its timing."""
-        self.simulator.clear_monitor()
-        self.publish_last_status()
+        """The run (signals up to where it stopped, status ok or diverged) and its timing;
+        publishes the last status (the next sequence, with ``FAULT_STOPPING``: a controller
+        ends on it)."""
+        if self.failure is None:
+            self._read_station()
+        self._publish_status(self.published + 1, stopping=True)
+        if self.holds and self.holds[-1].end_s is None:
+            self.holds[-1].end_s = self.time
         signals = collect_signals(self.hardware, self.context)
         run = Run(loop=self.hardware, signals=signals, wall_time_s=self.wall_time_s,
                   status="ok" if self.failure is None else "diverged", failure=self.failure)
         return run, self.timing(signals)
+
+    def outcome(self) -> str:
+        """The run's status in words: "ok"; "diverged ..."; "interrupted at t = ... s
+        (SIGINT)"; "held: no valid command from t = ... s" when the station ended holding for
+        want of a valid command, or held for longer than ``controller_release`` (the
+        controller lost the session); "protective stop at t = ... s"."""
+        if self.failure is not None:
+            return "diverged"
+        if self.interrupted:
+            return f"interrupted at t = {self.time:.3f} s ({self.interrupted})"
+        release = self.hardware.scenario.hardware.controller_release
+        for hold in self.holds:
+            ended = hold.end_s is None or hold.end_s >= self.time - 0.5 * self.period
+            if ended or hold.end_s - hold.start_s >= release:
+                until = "" if ended else f" to t = {hold.end_s:.3f} s"
+                if hold.reason == "protective stop":
+                    return f"held: protective stop from t = {hold.start_s:.3f} s{until}"
+                return f"held: no valid command from t = {hold.start_s:.3f} s{until}"
+        if not self._started and self.time > 0:
+            return "held: no valid command from t = 0.000 s"
+        return "ok"
 
     def timing(self, signals) -> Timing:
         """The station's view of its cycles, from the first one with a command: on time when
@@ -412,17 +500,26 @@ class StationRun:
         applied = link[:, LINK_STATUS.index("applied_sequence")]
         age = link[:, LINK_STATUS.index("command_age_s")]
         bits = link[:, LINK_STATUS.index("fault_bits")].astype(np.int64)
-        h = self.hardware.scenario.time_step
+        h = self.period
         cycle = np.rint(signals["time"] / h).astype(np.int64)
         started = np.flatnonzero(applied >= 0)
-        counts = self.hardware.gate.counts(self.hardware.gate.GetMyContextFromRoot(self.context))
-        clock = self.hardware.clock
-        self._count()
-        notes = {"commands_received": self._commands,
-                 "commands_refused_on_bus": dict(sorted(self._refused.items())),
+        reader, clock = self.reader, self._clock
+        owner = reader.owners
+        notes = {"commands_received": reader.received,
+                 "commands_refused_on_bus": dict(sorted(reader.refused_by_reason.items())),
                  "station_missed_realtime_cycles":
                      int(clock.missed(-np.inf, -1)) if clock else 0,
-                 **counts, "stop_reason": self.stop_reason or "duration reached"}
+                 **{name: int(value) for name, value in reader.counts.items()},
+                 **self.gate.counts(),
+                 "session": self.session, "authenticated": self.hardware.key is not None,
+                 "controllers": [f"{c & (2 ** 64 - 1):016x}" for c in owner],
+                 "other_controllers": sorted(f"{c & (2 ** 64 - 1):016x}"
+                                             for c in reader.other_controllers),
+                 "holds": [dataclasses.asdict(hold) for hold in self.holds],
+                 "stop_reason": self.stop_reason or (
+                     f"interrupted ({self.interrupted})" if self.interrupted
+                     else "duration reached"),
+                 "status": self.outcome()}
         cycle_s = self.cycle_s[np.isfinite(self.cycle_s)]
         if cycle_s.size:  # the wall time of each paced cycle: last look, step, publish, read
             notes.update({f"station_cycle_{name}_s": float(value) for name, value in (

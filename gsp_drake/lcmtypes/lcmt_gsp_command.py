@@ -13,11 +13,11 @@ class lcmt_gsp_command(object):
     See README.md, "Sim-to-real over LCM".
     """
 
-    __slots__ = ["utime", "status_sequence", "leg_forces", "mode"]
+    __slots__ = ["utime", "status_sequence", "session", "controller_id", "leg_forces", "mode", "auth"]
 
-    __typenames__ = ["int64_t", "int64_t", "double", "int8_t"]
+    __typenames__ = ["int64_t", "int64_t", "int64_t", "int64_t", "double", "int8_t", "byte"]
 
-    __dimensions__ = [None, None, [6], None]
+    __dimensions__ = [None, None, None, None, [6], None, [32]]
 
     MODE_RUN = 0
     MODE_HOLD = 1
@@ -36,6 +36,19 @@ class lcmt_gsp_command(object):
         LCM Type: int64_t
         """
 
+        self.session = 0
+        """
+        The station's session (the answered status's): a command of another session is refused.
+        LCM Type: int64_t
+        """
+
+        self.controller_id = 0
+        """
+        The controller's own random 64-bit identity, drawn at its start: the first one whose
+        authenticated command the station accepts owns the session until it releases it.
+        LCM Type: int64_t
+        """
+
         self.leg_forces = [ 0.0 for dim0 in range(6) ]
         """
         The six legs' force commands (N), legs 1-6; applied only with mode MODE_RUN.
@@ -48,6 +61,13 @@ class lcmt_gsp_command(object):
         LCM Type: int8_t
         """
 
+        self.auth = b""
+        """
+        HMAC-SHA256(key, this message's LCM encoding with auth set to 32 zero bytes); zeros
+        on a bus without a key (memq://, or udpm:// with --insecure).
+        LCM Type: byte[32]
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -56,9 +76,10 @@ class lcmt_gsp_command(object):
         return buf.getvalue()
 
     def _encode_one(self, buf):
-        buf.write(struct.pack(">qq", self.utime, self.status_sequence))
+        buf.write(struct.pack(">qqqq", self.utime, self.status_sequence, self.session, self.controller_id))
         buf.write(struct.pack('>6d', *self.leg_forces[:6]))
         buf.write(struct.pack(">b", self.mode))
+        buf.write(bytearray(self.auth[:32]))
 
     @staticmethod
     def decode(data: bytes):
@@ -73,15 +94,16 @@ class lcmt_gsp_command(object):
     @staticmethod
     def _decode_one(buf):
         self = lcmt_gsp_command()
-        self.utime, self.status_sequence = struct.unpack(">qq", buf.read(16))
+        self.utime, self.status_sequence, self.session, self.controller_id = struct.unpack(">qqqq", buf.read(32))
         self.leg_forces = struct.unpack('>6d', buf.read(48))
         self.mode = struct.unpack(">b", buf.read(1))[0]
+        self.auth = buf.read(32)
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if lcmt_gsp_command in parents: return 0
-        tmphash = (0x3faad08418f034e5) & 0xffffffffffffffff
+        tmphash = (0xe784b1a8d7d9ec83) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

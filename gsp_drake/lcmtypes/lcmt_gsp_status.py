@@ -13,11 +13,11 @@ class lcmt_gsp_status(object):
     publishes once every control period. See README.md, "Sim-to-real over LCM".
     """
 
-    __slots__ = ["utime", "sequence", "leg_lengths", "leg_velocities", "drive_currents", "fault_bits", "cycle_count", "missed_cycles"]
+    __slots__ = ["utime", "sequence", "session", "leg_lengths", "leg_velocities", "drive_currents", "fault_bits", "cycle_count", "missed_cycles", "auth"]
 
-    __typenames__ = ["int64_t", "int64_t", "double", "double", "double", "int32_t", "int64_t", "int64_t"]
+    __typenames__ = ["int64_t", "int64_t", "int64_t", "double", "double", "double", "int32_t", "int64_t", "int64_t", "byte"]
 
-    __dimensions__ = [None, None, [6], [6], [6], None, None, None]
+    __dimensions__ = [None, None, None, [6], [6], [6], None, None, None, [32]]
 
     FAULT_HOLD = 1
     """ The drives hold the platform where it is (no fresh command, or a 'hold' command). """
@@ -30,7 +30,8 @@ class lcmt_gsp_status(object):
     FAULT_COMMAND_REFUSED = 16
     """
     A message on the command channel was refused since the last status (malformed, of
-    another type, non-finite forces, or older than the last one applied).
+    another type, non-finite forces, a wrong auth tag, another session, a utime that is not
+    the answered status's, beyond max_command_rate, or older than the last one applied).
     """
     FAULT_CURRENT_LIMITED = 32
     """ A drive is limiting its current. """
@@ -38,6 +39,16 @@ class lcmt_gsp_status(object):
     """ A loop-closure gap (ball joint) is above its limit. """
     FAULT_STOPPING = 128
     """ The station is stopping: this is its last status. """
+    FAULT_OTHER_CONTROLLER = 256
+    """ Another controller's command was refused since the last status (the session is owned). """
+    FAULT_FORCE_CLAMPED = 512
+    """ A force command beyond hardware.force_limit was clamped to it. """
+    FAULT_PROTECTIVE_STOP = 1024
+    """
+    A protective stop: a leg was faster than hardware.velocity_limit or within
+    hardware.stroke_margin of an end; the drives hold until the controller re-arms them
+    (mode hold, then mode run).
+    """
 
     def __init__(self):
         self.utime = 0
@@ -49,6 +60,13 @@ class lcmt_gsp_status(object):
         self.sequence = 0
         """
         Increases by one with every status the station publishes.
+        LCM Type: int64_t
+        """
+
+        self.session = 0
+        """
+        The station's session, a random 64-bit number drawn at its start: a command must carry
+        it.
         LCM Type: int64_t
         """
 
@@ -80,6 +98,13 @@ class lcmt_gsp_status(object):
 
         self.missed_cycles = 0
         """ LCM Type: int64_t """
+        self.auth = b""
+        """
+        HMAC-SHA256(key, this message's LCM encoding with auth set to 32 zero bytes); zeros
+        on a bus without a key (memq://, or udpm:// with --insecure).
+        LCM Type: byte[32]
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -88,11 +113,12 @@ class lcmt_gsp_status(object):
         return buf.getvalue()
 
     def _encode_one(self, buf):
-        buf.write(struct.pack(">qq", self.utime, self.sequence))
+        buf.write(struct.pack(">qqq", self.utime, self.sequence, self.session))
         buf.write(struct.pack('>6d', *self.leg_lengths[:6]))
         buf.write(struct.pack('>6d', *self.leg_velocities[:6]))
         buf.write(struct.pack('>6d', *self.drive_currents[:6]))
         buf.write(struct.pack(">iqq", self.fault_bits, self.cycle_count, self.missed_cycles))
+        buf.write(bytearray(self.auth[:32]))
 
     @staticmethod
     def decode(data: bytes):
@@ -107,17 +133,18 @@ class lcmt_gsp_status(object):
     @staticmethod
     def _decode_one(buf):
         self = lcmt_gsp_status()
-        self.utime, self.sequence = struct.unpack(">qq", buf.read(16))
+        self.utime, self.sequence, self.session = struct.unpack(">qqq", buf.read(24))
         self.leg_lengths = struct.unpack('>6d', buf.read(48))
         self.leg_velocities = struct.unpack('>6d', buf.read(48))
         self.drive_currents = struct.unpack('>6d', buf.read(48))
         self.fault_bits, self.cycle_count, self.missed_cycles = struct.unpack(">iqq", buf.read(20))
+        self.auth = buf.read(32)
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if lcmt_gsp_status in parents: return 0
-        tmphash = (0x128ae612bda7c527) & 0xffffffffffffffff
+        tmphash = (0x759d5fd6daf5e880) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

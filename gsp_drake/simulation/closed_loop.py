@@ -483,6 +483,8 @@ def simulate(loop: ClosedLoop, context: Context | None = None, *,
 
     Raises:
         ValueError: a ``realtime_rate`` that is not positive.
+        ControllerFailure: the controller's own code raised, or gave anything but six finite
+            forces from finite inputs (a bug of the controller, not a divergence: no Run).
     """
     context = context or loop.default_context()
     simulator = Simulator(loop.diagram, context)

@@ -80,7 +80,7 @@ def add_controller_stack(builder: DiagramBuilder, scenario: ScenarioConfig,
     h = scenario.time_step
     inner = DiagramBuilder()
     trajectory = inner.AddSystem(make_desired_trajectory(desired))
-    controller.bind_time_step(h)
+    controller.bind_loop(h)  # bind_time_step, and its failures name the status
     inner.AddNamedSystem("controller", controller)
     if np.any(geometry.leg_reading_offsets):
         # The encoders read the length less its offset: the controller compares lengths (the

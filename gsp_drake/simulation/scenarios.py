@@ -134,6 +134,20 @@ class HardwareLinkConfig:
       ones. The integral from zero finds the static load. Measured in Case 2
       (``scripts/hold_study.py``), the platform stays within 0.3 mm of where the hold
       began (0.4 mm with electric drives, whose reflected inertia the gains include).
+    - ``controller_release`` (s): a controller owns the station's session from its first
+      valid command until it sends ``hold`` or ``stop`` or is silent this long; meanwhile
+      another controller's commands are refused (``FAULT_OTHER_CONTROLLER``);
+    - ``max_command_rate``: messages on the command channel the station reads in one
+      control period; more are counted (``dropped_over_rate``) and dropped undecoded, so a
+      flood cannot take the station's cycle;
+    - ``force_limit`` (N): the station clamps every force to this (``FAULT_FORCE_CLAMPED``);
+      None: the legs' effort limit (the geometry's ``max_leg_force``);
+    - ``velocity_limit`` (m/s), ``stroke_margin`` (m): a leg faster than this, or within
+      this of either end of its stroke, triggers a protective stop (the hold, until the
+      controller re-arms with ``hold`` then ``run``). The defaults are 1.5 times the
+      fastest leg of the shipped controllers in the shipped scenarios (1.9 m/s, linear
+      SMC's first transient; the desired motions stay under 0.3 m/s) and a twenty-fifth of
+      the stroke (those runs stay 0.16 m or more inside it).
     """
 
     command_expire: float = 0.005
@@ -143,6 +157,11 @@ class HardwareLinkConfig:
     hold_frequency: float = 400.0
     hold_damping_ratio: float = 1.0
     hold_integral: float = 50.0
+    controller_release: float = 0.5
+    max_command_rate: int = 20
+    force_limit: float | None = None
+    velocity_limit: float = 3.0
+    stroke_margin: float = 0.02
 
 
 def _plant_config():
@@ -305,6 +324,16 @@ class ScenarioConfig:
                 link.hold_integral >= 2.0 * link.hold_damping_ratio * link.hold_frequency:
             bad("hardware.hold_integral", link.hold_integral, "must be below 2 "
                 "hold_damping_ratio hold_frequency, or the hold loop is unstable")
+        number("hardware.controller_release", link.controller_release, 0.0, 600.0,
+               low_open=True)
+        if isinstance(link.max_command_rate, bool) or \
+                not isinstance(link.max_command_rate, int) or link.max_command_rate < 1:
+            bad("hardware.max_command_rate", link.max_command_rate,
+                "must be a positive integer (messages per control period)")
+        if link.force_limit is not None:
+            number("hardware.force_limit", link.force_limit, 0.0, 1e7, low_open=True)
+        number("hardware.velocity_limit", link.velocity_limit, 0.0, 100.0, low_open=True)
+        number("hardware.stroke_margin", link.stroke_margin, 0.0, 1.0)
         if self.controller is not None and not isinstance(self.controller, ControllerConfig):
             bad("controller", self.controller, "must be {name: ..., parameters: {...}}")
         if self.geometry is not None and not isinstance(self.geometry, (str, dict)):
