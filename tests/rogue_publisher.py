@@ -8,8 +8,7 @@ unsigned commands, 200 N on every leg, answering the newest status it saw with i
 import argparse
 import time
 
-import lcm
-
+from gsp_drake.hardware.bus import Bus
 from gsp_drake.hardware.messages import (
     COMMAND_CHANNEL,
     COMMAND_SIZE,
@@ -33,10 +32,11 @@ def main():
     parser.add_argument("--duration", type=float, required=True, help="seconds")
     parser.add_argument("--delay", type=float, default=0.0, help="seconds before it starts")
     args = parser.parse_args()
-    bus = lcm.LCM(args.url)
+    bus = Bus(args.url)  # each channel on its own port, as the programs'
+
     newest = {"status": None}
 
-    def on_status(_, data):
+    def on_status(data):
         status, _why = decode_status(data)  # no key: reads what anyone on the host can
         if status is not None and (newest["status"] is None or
                                    status.sequence > newest["status"].sequence):
@@ -48,8 +48,7 @@ def main():
     start = time.perf_counter()
     sent = 0
     while time.perf_counter() - start < args.duration:
-        while bus.handle_timeout(0) > 0:
-            pass
+        bus.handle(0)
         status = newest["status"]
         k = status.sequence if status is not None else 0
         session = status.session if status is not None else 0

@@ -218,23 +218,31 @@ def test_a_cue_past_the_stroke_is_refused_with_the_remedy(tmp_path, capsys):
 
 
 def test_a_diverged_cue_run_writes_its_status_and_exits_1(tmp_path, capsys, monkeypatch):
-    """A user's controller that commands NaN: the run stops at once (status diverged, exit
-    1), cue.json says so beside the signals up to then, and there is no perception."""
-    (tmp_path / "nan_controller.py").write_text(
+    """A user's controller that drives every leg out at the effort limit: the plant diverges
+    (status diverged, exit 1), cue.json says so beside the signals up to then, and there is
+    no perception. One that returns NaN from finite inputs is its own failure, one line."""
+    (tmp_path / "rogue_cue_controllers.py").write_text(
         "import numpy as np\nfrom gsp_drake import LegController\n\n"
+        "class FullForce(LegController):\n    uses_model = False\n\n"
+        "    def forces(self, context, e1, e2):\n        return np.full(6, 2000.0)\n\n"
         "class NanController(LegController):\n    uses_model = False\n\n"
         "    def forces(self, context, e1, e2):\n        return np.full(6, np.nan)\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     csv = write_motion_csv(tmp_path / "m.csv", _motion(0.2))
     out = tmp_path / "out"
     assert main(["cue", str(csv), "--out", str(out), "--controller",
-                 "nan_controller:NanController"]) == 1
+                 "rogue_cue_controllers:FullForce"]) == 1
     assert "the run diverged at t = " in capsys.readouterr().err
     metrics = json.loads((out / "cue.json").read_text())
-    assert metrics["status"] == "diverged" and metrics["signal"] == "leg_forces"
+    assert metrics["status"] == "diverged"
     assert "perceived" not in metrics and metrics["motion"] == "m"
     assert "time" in np.load(out / "cue.npz").files
     assert not list(out.glob("*.png"))
+    assert main(["cue", str(csv), "--out", str(tmp_path / "nan"), "--controller",
+                 "rogue_cue_controllers:NanController"]) == 1
+    err = capsys.readouterr().err
+    assert "failed at status 0" in err and "non-finite forces" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_motion_names_and_other_refusals(tmp_path, capsys):

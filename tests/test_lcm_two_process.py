@@ -81,9 +81,9 @@ def _wait_for(path, text, timeout):
 def _pinned(cpu, *, busy_wait):
     """Pinned to ``cpu`` where there are two, with both programs' LCM threads on CPU 0, the
     station's (off the controller's loop, which they would preempt); the controller
-    busy-waits for its statuses, the station sleeps between cycles, which leaves a CPU's
-    idle time to the kernel and the rest of the machine (two spinning processes on two CPUs
-    leave it none: scripts/realtime_benchmark.py measures both)."""
+    busy-waits for its statuses, the station yields between cycles (its default: it spins
+    calling sched_yield, so any other runnable thread gets its CPU;
+    scripts/realtime_benchmark.py measures each way of waiting)."""
     if len(os.sched_getaffinity(0)) < 2:
         return []
     return ["--cpu", str(cpu), "--helper-cpu", "0", *(["--busy-wait"] if busy_wait else [])]

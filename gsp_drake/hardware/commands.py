@@ -5,6 +5,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -23,7 +24,7 @@ from gsp_drake.hardware.controller_program import (
 )
 from gsp_drake.hardware.gate import LINK_STATUS
 from gsp_drake.hardware.messages import check_lcm_url
-from gsp_drake.hardware.realtime import RealtimeSettings, realtime_settings
+from gsp_drake.hardware.realtime import WAIT_MODES, RealtimeSettings, realtime_settings
 from gsp_drake.hardware.station_program import StationRun, build_hardware_station
 from gsp_drake.hardware.timing import Timing
 from gsp_drake.lcmtypes import lcmt_gsp_status
@@ -61,13 +62,22 @@ def add_common_arguments(parser: argparse.ArgumentParser, positive_float):
                         help="pin the process's other threads (LCM's socket readers) to CPU "
                              "N, off the loop's CPU (the controller's, where they preempt "
                              "it)")
+    parser.add_argument("--helper-policy", choices=("batch", "normal"), default="batch",
+                        help="with --helper-cpu: the other threads under SCHED_BATCH (they "
+                             "never preempt the loop when a packet wakes them; default) or "
+                             "the normal policy")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="P",
                         help="run under SCHED_FIFO at priority P (1-99), where permitted")
     parser.add_argument("--gc", choices=("freeze", "on"), default="freeze",
                         help="freeze: no garbage collection inside the loop (default)")
+    parser.add_argument("--wait-mode", choices=WAIT_MODES, default=None,
+                        help="how the loop waits between cycles: sleep (the CPU idles, and "
+                             "the next cycle runs slower), yield (spins yielding to any other "
+                             "thread), spin (a whole CPU); default: yield for hardware-sim, "
+                             "sleep for control")
     parser.add_argument("--busy-wait", action="store_true",
-                        help="spin between cycles instead of sleeping (no wake-up latency; "
-                             "takes a whole CPU: pin it with --cpu)")
+                        help="the same as --wait-mode spin (no wake-up latency; takes a whole "
+                             "CPU: pin it with --cpu)")
 
 
 def add_key_arguments(parser: argparse.ArgumentParser):
@@ -168,7 +178,9 @@ def prepare(args) -> Prepared:
     key, warning = link_key(scenario.lcm_url, args.key, args.insecure)
     warnings.append(warning)
     settings = RealtimeSettings(cpu=args.cpu, helper_cpu=args.helper_cpu,
-                                priority=args.rt_priority, gc=args.gc, busy_wait=args.busy_wait)
+                                priority=args.rt_priority, gc=args.gc,
+                                wait="spin" if args.busy_wait else args.wait_mode,
+                                helper_batch=args.helper_policy == "batch")
     preflight.check_cpus(cpu=args.cpu, helper_cpu=args.helper_cpu)
     preflight.check_lcm_opens(scenario.lcm_url)
     files.writable_folder(args.out)
@@ -225,7 +237,7 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
                                 "bus (with the same --key)?")
             _say(f"station: running {scenario.duration:g} s at real time "
                  f"(settings {json.dumps(applied)})")
-            run.run_realtime(scenario.duration, busy_wait=settings.busy_wait,
+            run.run_realtime(scenario.duration, wait=settings.wait or "yield",
                              on_step=on_step)
     except KeyboardInterrupt as stop:
         interrupted = stop
@@ -328,9 +340,11 @@ def run_control(scenario: ScenarioConfig, controller, name: str, *, out: Path, w
     applied = {}
     try:
         with realtime_settings(settings) as applied:
-            timeout_ms = 0 if settings.busy_wait else 10
+            wait = settings.wait or "sleep"
+            timeout_ms = 10 if wait == "sleep" else 0
             while not node.station_stopping:
-                node.poll(timeout_ms)
+                if not node.poll(timeout_ms) and wait == "yield":
+                    os.sched_yield()
                 now = time.perf_counter()
                 if node.last_received is None:
                     if time.monotonic() - started > wait:

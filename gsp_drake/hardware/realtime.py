@@ -22,6 +22,8 @@ import gc
 import os
 import threading
 
+WAIT_MODES = ("sleep", "yield", "spin")
+
 
 @dataclasses.dataclass
 class RealtimeSettings:
@@ -29,14 +31,30 @@ class RealtimeSettings:
     process's other threads (LCM's) to this CPU (None: leave them); ``priority``: SCHED_FIFO
     at this priority, 1-99 (None: the normal class); ``gc``: "freeze" (collect, freeze the
     survivors and disable the collector for the loop), or "on" (Python's default);
-    ``busy_wait``: spin instead of sleeping between cycles (the station) or between statuses
-    (the controller): no wake-up latency, a whole CPU used."""
+    ``wait``: how the loop waits between cycles (the station) or statuses (the controller):
+    "sleep" (the CPU idles: here a cycle after a sleep takes ~1.8x its time back to back,
+    ``scripts/realtime_benchmark.py``), "yield" (spins calling ``sched_yield``: any other
+    runnable thread, LCM's included, gets the CPU, and it never idles), "spin" (spins: no
+    wake-up latency, a whole CPU); None: the program's default (the station yields, the
+    controller sleeps). ``helper_batch`` (with ``helper_cpu``, outside SCHED_FIFO): the
+    other threads run under ``SCHED_BATCH``, which never preempts on wake-up: LCM's receive
+    threads, woken by every packet, run when the loop yields instead of in the middle of its
+    step (measured: the station's loop was preempted twice a cycle). Not on the CPU of a
+    loop of ``wait`` "spin" (it never yields: it would starve them); another program's
+    loop that spins there starves them alike, so give the helpers the CPU of a loop that
+    yields or sleeps (the station's, by default)."""
 
     cpu: int | None = None
     helper_cpu: int | None = None
     priority: int | None = None
     gc: str = "freeze"
-    busy_wait: bool = False
+    wait: str | None = None
+    helper_batch: bool = True
+
+    @property
+    def busy_wait(self) -> bool:
+        """Whether the loop spins without yielding (``wait`` "spin")."""
+        return self.wait == "spin"
 
     def __post_init__(self):
         for name in ("cpu", "helper_cpu"):
@@ -50,6 +68,8 @@ class RealtimeSettings:
             raise ValueError(f"priority = {self.priority!r}: must be an integer in [1, 99]")
         if self.gc not in ("freeze", "on"):
             raise ValueError(f"gc = {self.gc!r}: must be 'freeze' or 'on'")
+        if self.wait not in (None, *WAIT_MODES):
+            raise ValueError(f"wait = {self.wait!r}: must be one of {', '.join(WAIT_MODES)}")
 
 
 def _threads() -> list[int]:
@@ -103,8 +123,21 @@ def realtime_settings(settings: RealtimeSettings):
                 os.sched_setaffinity(tid, {settings.helper_cpu})
             except OSError:  # ended meanwhile
                 helpers.pop(tid, None)
+    # Not on the CPU of this loop if it spins without yielding: batch threads would wait for
+    # it forever.
+    batch = settings.helper_batch and settings.priority is None and \
+        not (settings.wait == "spin" and settings.helper_cpu == settings.cpu) and \
+        hasattr(os, "SCHED_BATCH")
+    policies = {}
+    for tid in helpers if batch else []:
+        try:
+            policies[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
+            os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:  # ended meanwhile, or not permitted
+            policies.pop(tid, None)
     if settings.helper_cpu is not None:
         applied["helper_cpu"] = settings.helper_cpu
+        applied["helper_policy"] = "batch" if policies else "normal"
     if settings.cpu is not None:
         os.sched_setaffinity(0, {settings.cpu})
         applied["cpu"] = settings.cpu
@@ -142,5 +175,10 @@ def realtime_settings(settings: RealtimeSettings):
         for tid, mask in helpers.items():
             try:
                 os.sched_setaffinity(tid, mask)
+            except OSError:  # ended meanwhile
+                pass
+        for tid, (policy, param) in policies.items():
+            try:
+                os.sched_setscheduler(tid, policy, param)
             except OSError:  # ended meanwhile
                 pass

@@ -23,6 +23,7 @@ and the refusals since status k-1.
 """
 
 import dataclasses
+import os
 import time
 from collections.abc import Callable
 
@@ -236,6 +237,7 @@ class StationRun:
         self.published = -1  # the last status sent
         self._last_status = b""
         self._decided_cycle = -1
+        self._bits = 0
         self._stop = False
         self.failure: DivergenceError | None = None
         self.stop_reason = ""
@@ -255,20 +257,28 @@ class StationRun:
         self._readings[:] = self._readings_port.Eval(self.context)
         np.add(self._readings[:6], self._offsets, out=self._true_lengths)
 
-    def _publish_status(self, k: int, *, stopping: bool = False):
-        """Status ``k`` from the readings: the gate's bits at t_k before this cycle's answers
-        (a provisional decision, not kept), the refusals since the last status, the drives'
-        current limits and the loop-closure gaps, signed."""
+    def _status_bits(self, k: int):
+        """The fault bits of status ``k``: the gate's at t_k before this cycle's answers (a
+        decision from the committed state with no new command, not kept), the drives'
+        current limits and the loop-closure gaps."""
         scratch = self._scratch
         scratch.candidate[0] = 0.0
         self.gate.decide(k, scratch.candidate, self._true_lengths, self._readings[6:12],
                          into=scratch)
         r = self._readings
-        bits = int(scratch.decision[0]) | self.reader.take_status_flags()
+        bits = int(scratch.decision[0])
         if r[24:30].max() > 0.5:
             bits |= lcmt_gsp_status.FAULT_CURRENT_LIMITED
         if not r[18:24].max() <= self._gap_limit:
             bits |= lcmt_gsp_status.FAULT_LOOP_GAP
+        self._bits = bits
+
+    def _publish_status(self, k: int, *, stopping: bool = False):
+        """Status ``k``: the readings, the bits of ``_status_bits`` and the refusals since
+        the last status, signed. The cycle's last act: the controller's receive thread, woken
+        by it, then runs while the station waits, not in the middle of its step."""
+        r = self._readings
+        bits = self._bits | self.reader.take_status_flags()
         if stopping:
             bits |= lcmt_gsp_status.FAULT_STOPPING
         missed = self._clock.missed(k * self.period, k, self.period) if self._clock else 0
@@ -315,9 +325,10 @@ class StationRun:
         delivers messages. True if a controller answered."""
         self.simulator.Initialize()
         self._read_station()
-        self._publish_status(0)
+        self._status_bits(0)
         self._decide(0, answering_at_most=-1)
         self.log()  # t_0: no command yet, the step at t_0 holds
+        self._publish_status(0)
         if wait is None:
             return self.reader.answered_zero
         deadline = time.monotonic() + wait
@@ -348,10 +359,11 @@ class StationRun:
             self.failure = error
             self.stop_reason = f"diverged: {error}"
             return False
-        self._publish_status(k)
+        self._status_bits(k)
         self._decide(k, answering_at_most=k - 1)
         self._note_hold(k)
         self.log()
+        self._publish_status(k)
         if self._stop:
             self.stop_reason = "a stop command"
             return False
@@ -405,7 +417,7 @@ class StationRun:
             self.wall_time_s += time.perf_counter() - start
         return True
 
-    def run_realtime(self, duration: float, *, busy_wait: bool = False,
+    def run_realtime(self, duration: float, *, wait: str = "yield",
                      on_step: Callable[["StationRun"], bool] | None = None):
         """Runs to ``duration`` paced at real time, ending early on a stop command, a
         divergence or ``stop_requested``: cycle k (``cycle``) starts at wall time t_(k-1),
@@ -413,14 +425,18 @@ class StationRun:
         whole period); just before the step, a last look takes an answer to status k-2 that
         came late. A cycle starts at least ``ANSWER_WINDOW`` periods after the status before
         it (after a late cycle the station's time slips, a missed cycle, rather than run the
-        next one before its controller could answer). It sleeps until
-        ``SPIN_BEFORE_DEADLINE`` before a cycle is due and spins the rest; ``busy_wait``:
-        spin through the whole wait (a CPU of its own; see scripts/realtime_benchmark.py).
+        next one before its controller could answer). ``wait``: "yield" spins calling
+        ``sched_yield`` until a cycle is due (the CPU never idles, and a cycle after an idle
+        CPU takes ~1.8x as long here, while any other runnable thread still gets the CPU);
+        "sleep" sleeps until ``SPIN_BEFORE_DEADLINE`` before it and spins the rest; "spin"
+        spins throughout (see scripts/realtime_benchmark.py).
         ``on_step(run)`` after each cycle: False ends the run."""
         h = self.period
         clock = self._clock or RealtimeClock()
         clock.start()
-        sleep, now = time.sleep, time.perf_counter
+        if wait not in ("yield", "sleep", "spin"):
+            raise ValueError(f"wait = {wait!r}: must be yield, sleep or spin")
+        sleep, now, yield_cpu = time.sleep, time.perf_counter, os.sched_yield
         published = -np.inf
         steps = int(round(duration / h))
         self.cycle_s = cycle_s = np.full(steps, np.nan)
@@ -434,11 +450,15 @@ class StationRun:
             if deadline < earliest:  # a late cycle (the OS, a slow step): the station's time
                 clock.slip(earliest - deadline)  # slips rather than outrun its controller
                 deadline = earliest
-            left = deadline - now()
-            if not busy_wait and left > SPIN_BEFORE_DEADLINE:
-                sleep(left - SPIN_BEFORE_DEADLINE)
-            while now() < deadline:
-                pass
+            if wait == "yield":
+                while now() < deadline:
+                    yield_cpu()
+            else:
+                left = deadline - now()
+                if wait == "sleep" and left > SPIN_BEFORE_DEADLINE:
+                    sleep(left - SPIN_BEFORE_DEADLINE)
+                while now() < deadline:
+                    pass
             # A last look for a late answer to status k-2 before the step that applies it.
             started = now()
             self._decide(k - 1, answering_at_most=k - 2, look_again=True)
@@ -459,6 +479,7 @@ class StationRun:
         ends on it)."""
         if self.failure is None:
             self._read_station()
+            self._status_bits(self.published + 1)
         self._publish_status(self.published + 1, stopping=True)
         if self.holds and self.holds[-1].end_s is None:
             self.holds[-1].end_s = self.time
