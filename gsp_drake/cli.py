@@ -124,6 +124,15 @@ def _simulate(args):
             raise ValueError("--over-lcm steps the station and the controller in lockstep: "
                              "--meshcat and --realtime do not apply (gsp-drake hardware-sim "
                              "and control run at real time)")
+        url, key, warnings = "memq://", None, []
+        if args.over_lcm:
+            url = args.lcm_url or "memq://"
+            warnings = [hardware_commands.check_lcm_url(url)]
+            key, warning = hardware_commands.link_key(url, args.key, args.insecure)
+            warnings.append(warning)
+            hardware_commands.preflight.check_lcm_opens(url)
+        elif args.lcm_url or args.key or args.insecure:
+            raise ValueError("--lcm-url, --key and --insecure go with --over-lcm")
         if args.meshcat:
             meshcat = Meshcat()
             rate = 1.0 if rate is None else rate
@@ -133,11 +142,15 @@ def _simulate(args):
     if meshcat is not None:
         print(f"Meshcat: open {meshcat.web_url()} to watch the run (paced at {rate:g}x real "
               "time)", flush=True)
-    over_lcm = " over LCM (memq://, station and controller in lockstep)" if loop is None else ""
+    over_lcm = f" over LCM ({url}, station and controller in lockstep)" if loop is None else ""
+    for warning in warnings:
+        if warning:
+            print(f"gsp-drake: {warning}", file=sys.stderr, flush=True)
     print(f"simulating {scenario.name} with {name} ({scenario.duration} s){over_lcm} ...")
     if loop is None:
         with refusals():
-            over = simulate_over_lcm(scenario, controller, controller_name=name)
+            over = simulate_over_lcm(scenario, controller, controller_name=name, key=key,
+                                     lcm_url=url)
         run = over.run
         files.write_json(out / "timing.json", over.controller_timing.to_dict())
     else:
@@ -151,7 +164,9 @@ def _simulate(args):
     files.save_npz(out / f"{stem}.npz", **signals)
     if metrics["status"] != "ok":
         files.write_json(out / f"{stem}.json", metrics)
-        raise RunDivergedError(f"the run diverged at t = {metrics['diverged_at_s']:.4f} s "
+        where = "station: " if loop is None else ""  # over LCM: the station's own line
+        raise RunDivergedError(f"{where}the run diverged at t = "
+                               f"{metrics['diverged_at_s']:.4f} s "
                                f"({metrics['signal']}): {metrics['message']}; wrote "
                                f"{out / (stem + '.json')} (status, no metrics) and the "
                                "signals up to then")
@@ -443,6 +458,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--over-lcm", action="store_true",
                      help="the station and the controller talk over LCM (memq://, in this "
                           "process): the path of hardware-sim and control; writes timing.json")
+    sim.add_argument("--lcm-url", default=None, metavar="URL",
+                     help="with --over-lcm: the bus (default memq://, in this process; a "
+                          "udpm:// URL sends every message through the host's sockets)")
+    hardware_commands.add_key_arguments(sim)
     sim.set_defaults(run=_simulate)
     station, control = hardware_commands.add_hardware_parsers(
         sub, positive_float=_positive_float)

@@ -62,10 +62,16 @@ def _start(netns, *arguments, log, module="gsp_drake.cli"):
 
 def _rogue(netns, kind, rate, duration, *, log, delay=0.0):
     """The rogue publisher inside the namespace (no key: what any process on the host can
-    send)."""
-    return _start(netns, "--url", URL, "--kind", kind, "--rate", str(rate), "--duration",
-                  str(duration), "--delay", str(delay), log=log,
-                  module="tests.rogue_publisher")
+    send), on CPU 0 where there are two: what the link does with its messages is under test,
+    not a third process's share of the controller's CPU (on a rig the controller's CPU is its
+    own: isolcpus)."""
+    process = _start(netns, "--url", URL, "--kind", kind, "--rate", str(rate), "--duration",
+                     str(duration), "--delay", str(delay), log=log,
+                     module="tests.rogue_publisher")
+    if len(os.sched_getaffinity(0)) >= 2:
+        subprocess.run(["taskset", "-a", "-p", "-c", "0", str(process.pid)], check=False,
+                       capture_output=True)
+    return process
 
 
 def _wait_for(path, text, timeout):
@@ -247,15 +253,20 @@ def test_a_second_controller_is_refused_and_named(netns, tmp_path, key):
     second = {}
 
     def start_second(station, controller):
+        second["log"] = open(log, "w")
         second["process"] = _start(
             netns, "control", "--scenario", "complex_trajectory", "--duration",
             str(duration), "--key", key, "--controller", "pd", "--out",
-            str(tmp_path / "second"), log=open(log, "w"))
+            str(tmp_path / "second"), log=second["log"])
         _wait_for(log, "statuses from the station", timeout=60)
 
-    timing, metrics, station = _pair(netns, tmp_path / "run", duration, key,
-                                     during=start_second)
-    assert second["process"].wait(timeout=60) == 0, log.read_text()
+    try:
+        timing, metrics, station = _pair(netns, tmp_path / "run", duration, key,
+                                         during=start_second)
+        assert second["process"].wait(timeout=60) == 0, log.read_text()
+    finally:
+        if "log" in second:
+            second["log"].close()
     other = json.loads((tmp_path / "second" / "control.json").read_text())
     assert metrics["status"] == "ok"
     assert station["refused_other_controller"] > 100
@@ -273,11 +284,14 @@ def test_signals_end_each_program_honestly(netns, tmp_path, key):
     common = ["--scenario", "complex_trajectory", "--duration", str(duration), "--key", key]
     logs = {name: tmp_path / f"{name}.log" for name in ("s1", "c1", "s2", "c2")}
 
+    opened = []
+
     def pair(n):
+        opened.extend([open(logs[f"s{n}"], "w"), open(logs[f"c{n}"], "w")])
         station = _start(netns, "hardware-sim", *common, "--out", str(tmp_path / f"s{n}"),
-                         log=open(logs[f"s{n}"], "w"))
+                         log=opened[-2])
         controller = _start(netns, "control", *common, "--controller", "pd", "--out",
-                            str(tmp_path / f"c{n}"), log=open(logs[f"c{n}"], "w"))
+                            str(tmp_path / f"c{n}"), log=opened[-1])
         _wait_for(logs[f"c{n}"], "statuses from the station", timeout=60)
         time.sleep(1.0)
         return station, controller
@@ -305,6 +319,8 @@ def test_signals_end_each_program_honestly(netns, tmp_path, key):
     timing = json.loads((tmp_path / "s2" / "timing.json").read_text())
     assert timing["status"] == cut["status"]
     assert controller.wait(timeout=30) == 0, logs["c2"].read_text()  # the last status
+    for log in opened:
+        log.close()
 
 
 def test_a_runaway_controller_is_a_protective_stop_not_a_crash(netns, tmp_path, key):
@@ -325,3 +341,25 @@ def test_a_runaway_controller_is_a_protective_stop_not_a_crash(netns, tmp_path, 
     assert metrics["status"].startswith("held: protective stop from t = ")
     assert metrics["link"]["protective_stops"] >= 1
     assert metrics["link"]["force_clamped_cycles"] == 0  # 2000 N is the limit itself
+
+
+def test_simulate_over_udpm_in_lockstep_is_the_memq_run_to_the_last_bit(netns, tmp_path, key):
+    # Every message through the host's sockets, signed, each waited for: the same run.
+    text = "{duration: 0.3}"
+    common = ["simulate", "--scenario", "complex_trajectory", "--controller", "pd",
+              "--over-lcm", "--scenario-text", text]
+    with open(tmp_path / "udp.log", "w") as log:
+        udp = _start(netns, *common, "--lcm-url", URL, "--key", key, "--out",
+                     str(tmp_path / "udp"), log=log)
+        assert udp.wait(timeout=120) == 0, (tmp_path / "udp.log").read_text()
+    with open(tmp_path / "bare.log", "w") as log:
+        bare = _start(netns, *common, "--lcm-url", URL, "--out", str(tmp_path / "bare"),
+                      log=log)
+        assert bare.wait(timeout=60) == 2  # udpm without a key: refused in one line
+    assert "--insecure" in (tmp_path / "bare.log").read_text()
+    scenario = load_scenario("complex_trajectory", overlay=text)
+    memq = simulate_over_lcm(scenario, make_controller("pd"))
+    signals = np.load(tmp_path / "udp" / "complex_trajectory_pd.npz")
+    np.testing.assert_array_equal(signals["plant_state"], memq.run.signals["plant_state"])
+    metrics = json.loads((tmp_path / "udp" / "complex_trajectory_pd.json").read_text())
+    assert metrics["link"]["station"]["authenticated"]

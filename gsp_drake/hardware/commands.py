@@ -340,10 +340,10 @@ def run_control(scenario: ScenarioConfig, controller, name: str, *, out: Path, w
     applied = {}
     try:
         with realtime_settings(settings) as applied:
-            wait = settings.wait or "sleep"
-            timeout_ms = 10 if wait == "sleep" else 0
+            mode = settings.wait or "sleep"
+            timeout_ms = 10 if mode == "sleep" else 0
             while not node.station_stopping:
-                if not node.poll(timeout_ms) and wait == "yield":
+                if not node.poll(timeout_ms) and mode == "yield":
                     os.sched_yield()
                 now = time.perf_counter()
                 if node.last_received is None:

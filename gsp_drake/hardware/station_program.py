@@ -190,8 +190,9 @@ class _Settable:
 
 @dataclasses.dataclass
 class Hold:
-    """An interval the station held for want of a valid command (after the first one): from
-    ``start_s`` to ``end_s`` (None: to the end), and why ("expired", "protective stop")."""
+    """An interval the station held (after the first command it applied): from ``start_s``
+    to ``end_s`` (None: to the end), and why ("no valid command", "protective stop", "hold
+    commanded")."""
 
     start_s: float
     end_s: float | None
@@ -378,15 +379,16 @@ class StationRun:
             self._started = not holding
             return
         bits = int(decision[0])
-        wanting = holding and (bits & lcmt_gsp_status.FAULT_PROTECTIVE_STOP or not bits & (
-            lcmt_gsp_status.FAULT_HOLD_COMMANDED | lcmt_gsp_status.FAULT_STOPPING))
-        open_hold = self.holds and self.holds[-1].end_s is None
-        if wanting and not open_hold:
-            reason = "protective stop" if bits & lcmt_gsp_status.FAULT_PROTECTIVE_STOP \
-                else "no valid command"
+        reason = "" if not holding else "protective stop" if bits & \
+            lcmt_gsp_status.FAULT_PROTECTIVE_STOP else "stop commanded" if bits & \
+            lcmt_gsp_status.FAULT_STOPPING else "hold commanded" if bits & \
+            lcmt_gsp_status.FAULT_HOLD_COMMANDED else "no valid command"
+        last = self.holds[-1] if self.holds and self.holds[-1].end_s is None else None
+        if last is not None and last.reason != reason:
+            last.end_s = k * self.period
+            last = None
+        if reason and last is None:
             self.holds.append(Hold(k * self.period, None, reason))
-        elif not wanting and open_hold:
-            self.holds[-1].end_s = k * self.period
 
     def log(self):
         """Samples the loggers (after the bus is read: a sample at t_k shows the command the
@@ -489,10 +491,11 @@ class StationRun:
         return run, self.timing(signals)
 
     def outcome(self) -> str:
-        """The run's status in words: "ok"; "diverged ..."; "interrupted at t = ... s
-        (SIGINT)"; "held: no valid command from t = ... s" when the station ended holding for
-        want of a valid command, or held for longer than ``controller_release`` (the
-        controller lost the session); "protective stop at t = ... s"."""
+        """The run's status in words: "ok"; "diverged"; "interrupted at t = ... s (SIGINT)";
+        "held: no valid command from t = ... s" (or "protective stop", or "hold commanded")
+        when the station ended holding, or held for want of a valid command for longer than
+        ``controller_release`` (the controller lost the session: "... to t = ... s").
+        """
         if self.failure is not None:
             return "diverged"
         if self.interrupted:
@@ -500,11 +503,13 @@ class StationRun:
         release = self.hardware.scenario.hardware.controller_release
         for hold in self.holds:
             ended = hold.end_s is None or hold.end_s >= self.time - 0.5 * self.period
-            if ended or hold.end_s - hold.start_s >= release:
+            if hold.reason == "stop commanded" or (ended and hold.reason == "hold commanded" and
+                                                   self.stop_reason == "a stop command"):
+                continue  # the owner stopped the run (holding first): as it asked
+            if ended or (hold.end_s - hold.start_s >= release and
+                         hold.reason != "hold commanded"):
                 until = "" if ended else f" to t = {hold.end_s:.3f} s"
-                if hold.reason == "protective stop":
-                    return f"held: protective stop from t = {hold.start_s:.3f} s{until}"
-                return f"held: no valid command from t = {hold.start_s:.3f} s{until}"
+                return f"held: {hold.reason} from t = {hold.start_s:.3f} s{until}"
         if not self._started and self.time > 0:
             return "held: no valid command from t = 0.000 s"
         return "ok"
