@@ -14,8 +14,10 @@ cycles it ran late), medians over ``--repeats`` runs, interleaved round by round
 Then, for the proposed controller, what each real-time setting changes, one at a time over a
 baseline measured in the same run: CPU pinning (os.sched_setaffinity) of each loop, then of
 LCM's threads off the controller's CPU (``--helper-cpu``), gc.freeze() and gc.disable() in the
-loop, busy-waiting instead of sleeping (the controller alone, then both programs), and
-SCHED_FIFO (where permitted), with how often the controller's loop was preempted.
+loop, busy-waiting instead of sleeping (the controller), LCM's threads under SCHED_BATCH, the
+station yielding (its default) or spinning instead of sleeping, and SCHED_FIFO (where
+permitted), with how often the controller's loop was preempted. Every run signs and checks
+its messages with a key of the benchmark's own.
 First, the issue's two-process check (``link_check``): ``--link-runs`` runs of 10 s, each
 against the in-process run measured in the same run. Writes
 ``--out``/realtime_benchmark.json and prints markdown tables.
@@ -34,27 +36,40 @@ from pathlib import Path
 
 GOAL_P99_S = 500e-6
 GOAL_ON_TIME = 0.999
+GOAL_STATION_LATE = 0.001  # at most 0.1 % of the station's cycles late
 
 VARIANTS = {  # name: (station arguments, controller arguments)
-    "baseline (no pinning, sleep, gc on)": (["--gc", "on"], ["--gc", "on"]),
-    "+ gc frozen": ([], []),
-    "+ gc frozen, pinned": (["--cpu", "0"], ["--cpu", "1"]),
-    "+ gc frozen, pinned, controller busy-waits": (["--cpu", "0"],
+    "baseline (no pinning, both sleep, gc on)": (["--gc", "on", "--wait-mode", "sleep"],
+                                                 ["--gc", "on"]),
+    "+ gc frozen": (["--wait-mode", "sleep"], []),
+    "+ gc frozen, pinned": (["--cpu", "0", "--wait-mode", "sleep"], ["--cpu", "1"]),
+    "+ gc frozen, pinned, controller busy-waits": (["--cpu", "0", "--wait-mode", "sleep"],
                                                    ["--cpu", "1", "--busy-wait"]),
-    "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0": (
-        ["--cpu", "0", "--helper-cpu", "0"], ["--cpu", "1", "--helper-cpu", "0", "--busy-wait"]),
-    "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0, controller SCHED_FIFO 50": (
+    "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0 (normal policy)": (
+        ["--cpu", "0", "--helper-cpu", "0", "--wait-mode", "sleep", "--helper-policy",
+         "normal"],
+        ["--cpu", "1", "--helper-cpu", "0", "--busy-wait", "--helper-policy", "normal"]),
+    "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0 (batch)": (
+        ["--cpu", "0", "--helper-cpu", "0", "--wait-mode", "sleep"],
+        ["--cpu", "1", "--helper-cpu", "0", "--busy-wait"]),
+    "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0 (batch), station "
+    "yields": (["--cpu", "0", "--helper-cpu", "0"],
+               ["--cpu", "1", "--helper-cpu", "0", "--busy-wait"]),
+    "the same, LCM threads of the normal policy": (
+        ["--cpu", "0", "--helper-cpu", "0", "--helper-policy", "normal"],
+        ["--cpu", "1", "--helper-cpu", "0", "--busy-wait", "--helper-policy", "normal"]),
+    "the same, LCM threads on CPU 1, the controller yields": (
+        ["--cpu", "0", "--helper-cpu", "1"],
+        ["--cpu", "1", "--helper-cpu", "1", "--wait-mode", "yield"]),
+    "the same, the station spins (LCM threads on CPU 0, normal policy)": (
+        ["--cpu", "0", "--helper-cpu", "0", "--busy-wait"],
+        ["--cpu", "1", "--helper-cpu", "0", "--busy-wait", "--helper-policy", "normal"]),
+    "the same, the controller under SCHED_FIFO 50": (
         ["--cpu", "0", "--helper-cpu", "0"],
         ["--cpu", "1", "--helper-cpu", "0", "--busy-wait", "--rt-priority", "50"]),
-    "+ gc frozen, pinned, controller busy-waits, station SCHED_FIFO 50": (
-        ["--cpu", "0", "--rt-priority", "50"], ["--cpu", "1", "--busy-wait"]),
-    "+ gc frozen, pinned, both busy-wait": (["--cpu", "0", "--busy-wait"],
-                                            ["--cpu", "1", "--busy-wait"]),
-    "+ gc frozen, pinned, both busy-wait, SCHED_FIFO 50": (
-        ["--cpu", "0", "--busy-wait", "--rt-priority", "50"],
-        ["--cpu", "1", "--busy-wait", "--rt-priority", "50"]),
 }
-BEST = "+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0"
+BEST = ("+ gc frozen, pinned, controller busy-waits, LCM threads on CPU 0 (batch), station "
+        "yields")
 
 
 def _netns():
@@ -168,6 +183,11 @@ def summary(runs):
     }
 
 
+def late_ok(result, duration):
+    """Whether the station ran at most GOAL_STATION_LATE of its cycles late."""
+    return result["station_late_cycles"] <= GOAL_STATION_LATE * duration * 1000
+
+
 def _us(seconds):
     return "-" if seconds is None else f"{seconds * 1e6:.0f}"
 
@@ -226,7 +246,7 @@ def main(argv=None):
     (out / "realtime_benchmark.json").write_text(json.dumps(results, indent=1) + "\n")
     if "link_check" in results:
         check = results["link_check"]
-        print(f"\nThe issue's two-process check: {LINK_DURATION:g} s of Case 2, the proposed "
+        print(f"\nThe two-process check: {LINK_DURATION:g} s of Case 2, the proposed "
               f"controller, the tests' settings; against the in-process run measured here "
               f"(tracking {check['reference_worst_tracking_m'] * 1e6:.1f} um, compute p50 "
               f"{check['baseline_compute_p50_s'] * 1e6:.0f} us):\n")
@@ -238,7 +258,7 @@ def main(argv=None):
                   f"{run['compute_p50_s'] * 1e6:.0f} |")
         print(f"| median | {check['median_on_time_share']:.2%} | "
               f"{check['median_worst_tracking_ratio']:.2f} | |")
-        print(f"\nissue's bounds (>= 99 %, < 2x) on the medians: "
+        print(f"\nthe two-process bounds (>= 99 %, < 2x) on the medians: "
               f"{'met' if check['met'] else 'not met'}; runs meeting both: "
               f"{check['runs_meeting_both']} of {len(check['runs'])}")
     if results["controllers"]:
@@ -247,15 +267,18 @@ def main(argv=None):
         print("| controller | latency p50 (us) | p99 (us) | max (us) | answered within 1 ms | "
               "compute p50 (us) | controller preempted / status | station cycles on the "
               "previous answer | station cycle p50 (us) | station cycles late | goal p99 <= "
-              "500 us, >= 99.9 % |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
+              "500 us, >= 99.9 % | station goal <= 0.1 % late |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for controller, r in results["controllers"].items():
             met = (r["latency_p99_s"] or 1) <= GOAL_P99_S and r["on_time_share"] >= GOAL_ON_TIME
             print(f"| {controller} | {_us(r['latency_p50_s'])} | {_us(r['latency_p99_s'])} | "
                   f"{_us(r['latency_max_s'])} | {r['on_time_share']:.2%} | "
                   f"{_us(r['compute_p50_s'])} | {_per(r)} | "
                   f"{r['station_on_time_share']:.2%} | {_us(r['station_cycle_p50_s'])} | "
-                  f"{r['station_late_cycles']} | {'met' if met else 'not met'} |")
+                  f"{r['station_late_cycles']} "
+                  f"({r['station_late_cycles'] / (args.duration * 1000):.2%}) | "
+                  f"{'met' if met else 'not met'} | "
+                  f"{'met' if late_ok(r, args.duration) else 'not met'} |")
     if results["variants"]:
         print(f"\nfinite_time_smc, {args.variant_duration:g} s each, one setting added at a "
               "time:\n")

@@ -221,6 +221,8 @@ class StationRun:
         self._readings_port = diagram.GetOutputPort("readings")
         self._loggers = [(logger, logger.GetMyContextFromRoot(self.context))
                          for logger in hardware.loggers.values()]
+        for logger, _ in self._loggers:  # no log grows (and copies) mid-run
+            logger.FindMutableLog(self.context).Reserve(run_steps(scenario) + 2)
         self.bus = bus or Bus(drake_lcm=hardware.lcm)
         self.session = new_identity() if session is None else int(session)
         link = scenario.hardware
