@@ -12,9 +12,9 @@ import argparse
 import numpy as np
 
 from gsp_drake.control.registry import make_controller
+from gsp_drake.hardware.gate import LINK_STATUS
 from gsp_drake.hardware.over_lcm import simulate_over_lcm
 from gsp_drake.lcmtypes import lcmt_gsp_status
-from gsp_drake.simulation.lcm_link import LINK_STATUS
 from gsp_drake.simulation.scenarios import load_scenario
 from gsp_drake.study import cases
 

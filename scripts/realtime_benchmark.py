@@ -18,7 +18,7 @@ loop, busy-waiting instead of sleeping (the controller), LCM's threads under SCH
 station yielding (its default) or spinning instead of sleeping, and SCHED_FIFO (where
 permitted), with how often the controller's loop was preempted. Every run signs and checks
 its messages with a key of the benchmark's own.
-First, the issue's two-process check (``link_check``): ``--link-runs`` runs of 10 s, each
+First, the two-process check (``link_check``): ``--link-runs`` runs of 10 s, each
 against the in-process run measured in the same run. Writes
 ``--out``/realtime_benchmark.json and prints markdown tables.
 """
@@ -120,7 +120,7 @@ LINK_DURATION = 10.0
 
 
 def link_check(netns, runs, scratch):
-    """The issue's two-process check, measured (a timing target, so here and not in a test):
+    """The two-process check, measured (a timing target, so here and not in a test):
     ``runs`` runs of LINK_DURATION s of Case 2 with the proposed controller at the tests'
     settings, each against the in-process run over memq measured in the same run (the
     direct loop with one step of actuation delay, to the last bit): the share of statuses
@@ -205,7 +205,7 @@ def main(argv=None):
                         help="seconds of each real-time variant's run (0: skip them)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--link-runs", type=int, default=5,
-                        help="10 s runs of the issue's two-process check (0: skip it)")
+                        help="10 s runs of the two-process check (0: skip it)")
     parser.add_argument("--out", default="realtime_benchmark")
     args = parser.parse_args(argv)
     if os.geteuid() != 0 or shutil.which("ip") is None:

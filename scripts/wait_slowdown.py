@@ -14,6 +14,7 @@ controller's real-time latency and its back-to-back compute (docs/guides/lcm.md)
 """
 
 import argparse
+import os
 import select
 import socket
 import statistics
@@ -51,8 +52,13 @@ def _waits(idle):
     def sleep():
         time.sleep(WAIT_S)
 
+    def yield_cpu():
+        end = now() + WAIT_S
+        while now() < end:
+            os.sched_yield()
+
     return {"back to back": none, "Python spin": spin, "select on an idle socket": select_idle,
-            "time.sleep": sleep}
+            "sched_yield spin": yield_cpu, "time.sleep": sleep}
 
 
 def main(argv=None):
@@ -80,6 +86,7 @@ def main(argv=None):
                 message.leg_lengths = list(recorded["leg_lengths"][k])
                 message.leg_velocities = list(recorded["leg_velocities"][k])
                 message.drive_currents = [0.0] * 6
+                message.auth = bytes(32)  # no key: an in-process bus
                 data = message.encode()
                 wait()
                 start = time.perf_counter()

@@ -95,7 +95,7 @@ def _pinned(cpu, *, busy_wait):
     return ["--cpu", str(cpu), "--helper-cpu", "0", *(["--busy-wait"] if busy_wait else [])]
 
 
-def _pair(netns, folder, duration, key, *, rogues=(), during=None):
+def _pair(netns, folder, duration, key, *, rogues=(), during=None, station_exits=(0,)):
     """One run of both programs with ``key`` (pinned where there are two CPUs: ``_pinned``),
     each rogue of ``rogues`` ((kind, rate, seconds, delay)) beside them, and ``during(
     station, controller)`` once the controller answers; (the controller's timing, the
@@ -117,7 +117,7 @@ def _pair(netns, folder, duration, key, *, rogues=(), during=None):
         if during is not None:
             during(station, controller)
         assert controller.wait(timeout=120) == 0, (folder / "control.log").read_text()
-        assert station.wait(timeout=60) == 0, (folder / "station.log").read_text()
+        assert station.wait(timeout=60) in station_exits, (folder / "station.log").read_text()
         for rogue in started:
             assert rogue.wait(timeout=30) == 0, (folder / "rogue.log").read_text()
     read = lambda name: json.loads((folder / name).read_text())  # noqa: E731
@@ -363,3 +363,19 @@ def test_simulate_over_udpm_in_lockstep_is_the_memq_run_to_the_last_bit(netns, t
     np.testing.assert_array_equal(signals["plant_state"], memq.run.signals["plant_state"])
     metrics = json.loads((tmp_path / "udp" / "complex_trajectory_pd.json").read_text())
     assert metrics["link"]["station"]["authenticated"]
+
+
+def test_a_flood_of_commands_neither_ends_the_session_nor_hides_in_an_ok(netns, tmp_path, key):
+    # Valid-looking unsigned commands as fast as a process can send them (tens of kHz) for
+    # 1.5 s: the commands travel on their own port, so the controller still gets every
+    # status; the station drops what is past its rate undecoded, refuses the rest, never
+    # applies them, and its status says what it did.
+    duration = 3.0
+    timing, metrics, station = _pair(netns, tmp_path / "flooded", duration, key,
+                                     rogues=[("commands", 40000, 1.5, 0.5)],
+                                     station_exits=(0, 1))  # 1: it held, and says so
+    assert timing["cycles"] == round(duration * 1000) + 1  # the session went on
+    assert station["dropped_over_rate"] + station["refused_unauthenticated"] > 10000
+    assert metrics["status"] == "ok" or metrics["status"].startswith("held: ")
+    forces = np.load(tmp_path / "flooded" / "station" / "station.npz")["leg_forces"]
+    assert not np.any(np.all(forces == 200.0, axis=1))
