@@ -6,11 +6,12 @@ import pytest
 
 from gsp_drake.cli import main
 from gsp_drake.control import LegController
+from gsp_drake.control.registry import make_controller
 from gsp_drake.errors import ControllerFailure
 from gsp_drake.simulation import build_closed_loop, simulate
 from gsp_drake.simulation.estimator import FkEstimator
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
-from gsp_drake.study.cases import run_case
+from gsp_drake.study.cases import run_case, run_metrics
 from gsp_drake.study.paper import PAPER_CONTROLLERS
 
 ALL = PAPER_CONTROLLERS
@@ -70,10 +71,25 @@ def test_lsm_effort_is_its_switching_gain_squared(complex_runs):
 
 
 def test_adaptive_pid_gains_adapt(complex_runs):
-    _, signals = complex_runs["adaptive_pid"]
-    _, pd_signals = complex_runs["pd"]
-    # Same start, different forces once the gains have moved.
-    assert np.abs(signals["leg_forces"][500] - pd_signals["leg_forces"][500]).max() > 0.1
+    # Against the same controller with its adaptation switched off (every rate zero, the same
+    # initial gains): the same first step, then forces that differ as the gains move, and
+    # the gains of the adaptive run above their start. (How little it adapts in Case 2: the
+    # forces differ by at most ~0.1 N, the tracking by ~0.05 %: the gradient rule's rates
+    # against millimetre errors. Each leg still tracks a little closer.)
+    metrics, signals = complex_runs["adaptive_pid"]
+    frozen_metrics, fixed = run_metrics(simulate(build_closed_loop(
+        load_scenario("complex_trajectory"), make_controller(
+            "adaptive_pid", gamma_p=0.0, gamma_i=0.0, gamma_d=0.0))))
+    np.testing.assert_array_equal(signals["leg_forces"][0], fixed["leg_forces"][0])
+    assert np.abs(signals["leg_forces"] - fixed["leg_forces"]).max() > 0.05
+    assert np.all(np.array(metrics["average_tracking_error_m"]) <
+                  np.array(frozen_metrics["average_tracking_error_m"]))
+    adaptive = build_closed_loop(load_scenario("complex_trajectory"), "adaptive_pid")
+    context = adaptive.default_context()
+    simulate(adaptive, context)
+    x = adaptive.controller.GetMyContextFromRoot(context).get_discrete_state_vector().get_value()
+    p = adaptive.controller.parameters
+    assert np.all(x[6:12] > p.kp) and np.all(x[18:] != p.kd)  # K_p grows as e1^2 does
 
 
 def test_pd_and_apid_degrade_under_the_step_lsm_does_not(complex_runs, disturbance_runs):

@@ -11,7 +11,6 @@ sources and runs in well under a second.
 import os
 import re
 import shlex
-import shutil
 import time
 from pathlib import Path
 from urllib.parse import unquote, urlparse
@@ -25,11 +24,7 @@ DOCS = ROOT / "docs"
 EXAMPLES = ROOT / "examples"
 BUILD = os.environ.get("GSP_DRAKE_DOCS_BUILD")
 
-CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
-FLAGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-         "--use-angle=swiftshader", "--window-size=1280,900", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--host-resolver-rules=MAP * ~NOTFOUND"]  # no network: a load from it would fail
+BROWSER_WINDOW = "1280,900"  # the conftest's browser
 FENCE = re.compile(r"^(```+|~~~+)")
 
 
@@ -132,26 +127,6 @@ def site():
     return site
 
 
-@pytest.fixture(scope="module")
-def browser(site):
-    if not (CHROMIUM and DRIVER):
-        message = "Debian's chromium and chromium-driver are needed (.ci/run installs them)"
-        if os.environ.get("CI"):
-            pytest.fail(message)
-        pytest.skip(message)
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in FLAGS:
-        options.add_argument(flag)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
-    yield driver
-    driver.quit()
-
-
 def _remote(urls):
     return [u for u in urls if not u.startswith(("file:", "data:", "blob:", "about:"))]
 
@@ -167,7 +142,7 @@ def _open(browser, page):
 
 
 @pytest.mark.parametrize("page", ["index.html", "guides/meshcat.html"])
-def test_a_page_renders_offline(browser, site, page):
+def test_a_page_renders_offline(site, browser, page):
     path = site / page
     assert path.is_file(), f"the build has no {page}"
     severe, loaded = _open(browser, path)

@@ -61,12 +61,16 @@ def test_every_real_assembly_mode_is_found_from_nearby_or_flagged(geometry):
                 postures.append(x)
     assert len(postures) >= 4  # this 6-6 platform has several real assembly modes here
     assert any(x[2] < 0 for x in postures) and any(x[2] > 0 for x in postures)  # mirrored
+    flagged = 0
     for x in postures:
         guess = dual_quaternion(x[:3] + 1e-3 * rng.normal(size=3), x[3:])
         result = fk.solve(r, initial_guess=guess)
         found = np.concatenate([result.position, result.quaternion])
         assert result.converged
         assert np.abs(found - x).max() < 1e-6 or result.ill_conditioned
+        flagged += bool(result.ill_conditioned)
+    # Most are found outright: a solver that flagged every solve would pass the line above.
+    assert flagged <= len(postures) // 2, (flagged, len(postures))
 
 
 def test_the_estimator_reports_the_condition_in_its_status():

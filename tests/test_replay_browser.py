@@ -2,44 +2,17 @@
 cut off, and its screenshots show the platform (not an empty Meshcat scene), moving (two
 moments differ), with no error in the console and nothing loaded from the network."""
 
-import os
 import re
-import shutil
 import time
 
 import matplotlib.image
 import numpy as np
-import pytest
 from pydrake.geometry import Meshcat
 
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
 from gsp_drake.study.replay import write_replay
 
-CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
-FLAGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-         "--use-angle=swiftshader", "--window-size=1280,800", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--host-resolver-rules=MAP * ~NOTFOUND"]  # no network: a load from it would fail
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if not (CHROMIUM and DRIVER):
-        message = "Debian's chromium and chromium-driver are needed (.ci/run installs them)"
-        if os.environ.get("CI"):
-            pytest.fail(message)
-        pytest.skip(message)
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in FLAGS:
-        options.add_argument(flag)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
-    yield driver
-    driver.quit()
+BROWSER_WINDOW = "1280,800"  # the conftest's browser
 
 
 def _screenshot(driver, path):

@@ -169,9 +169,21 @@ def test_electric_drives_change_the_run_and_ideal_ones_do_not():
     ideal = load_scenario("complex_trajectory", overlay="{duration: 0.3}")
     electric = load_scenario("complex_trajectory",
                              overlay="{duration: 0.3, drives: {kind: electric}}")
-    a, _ = run_metrics(simulate(build_closed_loop(ideal, "linear_smc")))
+    ideal_loop = build_closed_loop(ideal, "linear_smc")
+    ideal_run = simulate(ideal_loop)
+    a, ideal_signals = run_metrics(ideal_run)
     b, signals = run_metrics(simulate(build_closed_loop(electric, "linear_smc")))
     assert a["status"] == b["status"] == "ok"
+    # Ideal drives are the force sources themselves: no drive system in the station, the
+    # commanded forces are what the plant gets, and `{kind: ideal}` spelled out is the same
+    # run to the last bit.
+    assert ideal_loop.station.drives is None and ideal_loop.station.commanded_is_applied
+    assert "drive_currents" not in ideal_signals and "applied_leg_forces" not in ideal_signals
+    spelled = load_scenario("complex_trajectory",
+                            overlay="{duration: 0.3, drives: {kind: ideal}}")
+    np.testing.assert_array_equal(
+        simulate(build_closed_loop(spelled, "linear_smc")).signals["plant_state"],
+        ideal_run.signals["plant_state"])
     assert "current_limited" not in a["events"] and b["events"]["current_limited"] == []
     assert np.mean(b["average_tracking_error_m"]) != np.mean(a["average_tracking_error_m"])
     # The currents the drives carry are the commanded forces over the force per amp, lagged.
