@@ -59,6 +59,17 @@ def utime_of(sequence: int, period: float) -> int:
     return int(round(sequence * period * 1e6))
 
 
+def _refusal(data: bytes, fingerprint: bytes, size: int, key: bytes | None) -> str:
+    """Why a message is not a whole, authentic one of its type ("" if it is)."""
+    if data[:8] != fingerprint:
+        return "another type"
+    if len(data) != size:
+        return "malformed"
+    if key is not None and not verify(key, data):
+        return "unauthenticated"
+    return ""
+
+
 class Command(typing.NamedTuple):
     """A decoded command whose tag, forces and mode passed (forces as a tuple)."""
 
@@ -75,12 +86,9 @@ def decode_command(data: bytes, key: bytes | None = None) -> tuple[Command | Non
     "malformed" (cut or padded), "unauthenticated" (its tag is not ``key``'s), "non-finite
     forces", "unknown mode". Without a key the tag is not checked."""
     data = bytes(data)
-    if data[:8] != _COMMAND_FINGERPRINT:
-        return None, "another type"
-    if len(data) != COMMAND_SIZE:
-        return None, "malformed"
-    if key is not None and not verify(key, data):
-        return None, "unauthenticated"
+    why = _refusal(data, _COMMAND_FINGERPRINT, COMMAND_SIZE, key)
+    if why:
+        return None, why
     v = _COMMAND_LAYOUT.unpack_from(data, 8)
     forces = v[4:10]
     if not all(map(math.isfinite, forces)):
@@ -126,12 +134,9 @@ def decode_status(data: bytes, key: bytes | None = None) -> tuple[Status | None,
     """(the status, "") or (None, why), as ``decode_command``; non-finite leg readings are
     "non-finite readings" (a controller never steps on them)."""
     data = bytes(data)
-    if data[:8] != _STATUS_FINGERPRINT:
-        return None, "another type"
-    if len(data) != STATUS_SIZE:
-        return None, "malformed"
-    if key is not None and not verify(key, data):
-        return None, "unauthenticated"
+    why = _refusal(data, _STATUS_FINGERPRINT, STATUS_SIZE, key)
+    if why:
+        return None, why
     v = _STATUS_LAYOUT.unpack_from(data, 8)
     readings = v[3:15]
     if not all(map(math.isfinite, readings)):
