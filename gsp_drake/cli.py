@@ -25,6 +25,7 @@ from gsp_drake.hardware import commands as hardware_commands
 from gsp_drake.hardware.auth import write_key
 from gsp_drake.hardware.over_lcm import simulate_over_lcm
 from gsp_drake.model.sdf import default_sdf_path, write_sdf
+from gsp_drake.resources import package_version
 from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
 from gsp_drake.study import (
@@ -427,6 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
         The parser (``tests/test_docs.py`` parses every command the docs show with it).
     """
     parser = _Parser(prog="gsp-drake", description=DESCRIPTION)
+    parser.add_argument("--version", action="version",
+                        version=f"gsp-drake {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     fk = sub.add_parser("fk-benchmark", help="Case 4: the forward-kinematics study")
     fk.add_argument("--points", type=_positive_int, default=2000)

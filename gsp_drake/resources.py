@@ -2,11 +2,21 @@
 ``gsp_drake.data`` package (the top-level ``models/`` folder of the source tree, mapped into
 the package by pyproject.toml) and on the shipped scenarios."""
 
+from importlib.metadata import PackageNotFoundError, version
 from importlib.resources import as_file, files
 from pathlib import Path
 
 MODELS_PACKAGE = "gsp_drake.data"
 SCENARIOS_PACKAGE = "gsp_drake.simulation"
+
+
+def package_version() -> str:
+    """The installed package's version (``pyproject.toml``, the one place it is written);
+    "0+unknown" for a source tree on ``sys.path`` without an install."""
+    try:
+        return version("gsp-drake")
+    except PackageNotFoundError:
+        return "0+unknown"
 
 
 def model_file(name):

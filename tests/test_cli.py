@@ -168,3 +168,20 @@ def test_a_run_shorter_than_the_plots_smoothing_window(tmp_path):
     assert main(["simulate", "--scenario", str(scenario), "--controller", "pd",
                  "--out", str(tmp_path)]) == 0
     assert (tmp_path / "blink_pd.png").exists()
+
+
+def test_version_and_a_light_package_import(capsys):
+    import subprocess
+    import sys
+
+    import gsp_drake
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"gsp-drake {gsp_drake.__version__}"
+    from importlib.metadata import version
+
+    assert gsp_drake.__version__ == version("gsp-drake")  # one place: pyproject.toml
+    # The package's names load on first use: importing it loads no Drake.
+    probe = ("import sys, gsp_drake; assert 'pydrake' not in sys.modules; "
+             "from gsp_drake import LegController; assert 'pydrake' in sys.modules")
+    subprocess.run([sys.executable, "-c", probe], check=True)
