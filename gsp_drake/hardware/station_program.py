@@ -239,7 +239,6 @@ class StationRun:
         self._clock = hardware.clock
         self.published = -1  # the last status sent
         self._last_status = b""
-        self._decided_cycle = -1
         self._bits = 0
         self._stop = False
         self.failure: DivergenceError | None = None
@@ -316,7 +315,6 @@ class StationRun:
         counts = reader.counts
         link[len(DECISION):] = [counts[name] for name in COUNTS]
         self._link.touch()
-        self._decided_cycle = k
         self._stop = bool(gate.decision[4])
         return True
 
