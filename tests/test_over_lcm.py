@@ -313,6 +313,20 @@ def test_a_protective_stop_is_re_armed_by_hold_then_run():
     # a run command without the hold first does not re-arm
     no_hold = _run(scenario, before_answer=_Forcing(200, np.zeros(6)))
     assert np.all(_column(no_hold, "protective_stop")[first:])
+    # The hold of a re-arm does not release the session: a rival answering right after it
+    # is refused, and the owner's run re-arms.
+    def owner(k, lcm):  # hold at 200, silent (within controller_release), run from 210
+        if k == 200 or k >= 210:
+            mode = MODE_HOLD if k == 200 else MODE_RUN
+            lcm.Publish(COMMAND_CHANNEL, _command(k, np.zeros(6), mode=mode))
+        return k < 200
+
+    contested = _run(scenario, before_answer=owner,
+                     after_answer=lambda k, lcm: 200 <= k <= 215 and lcm.Publish(
+                         COMMAND_CHANNEL, _command(k, np.full(6, 321.0), controller=OTHER)))
+    assert contested.station_timing.notes["controllers"] == [f"{OWNER:016x}"]
+    assert contested.station_timing.notes["refused_other_controller"] == 16
+    assert not _column(contested, "protective_stop")[212]
 
 
 def test_a_plant_driven_to_diverge_ends_the_over_lcm_run_in_one_line(tmp_path, capsys):

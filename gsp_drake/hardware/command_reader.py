@@ -17,8 +17,9 @@ A message is refused, counted by reason and never acted on, when it is:
 - older than the command last chosen (``refused_stale``).
 
 The first controller whose command passes owns the session; it releases it with a ``hold``
-or ``stop`` command, or by ``release_cycles`` cycles without a valid command of its own;
-then another may take it. An answer to a status that is not yet due waits in the inbox for its
+(but not in a protective stop, where the hold is the first half of its re-arm) or ``stop``
+command, or by ``release_cycles`` cycles without a valid command of its own; then another may
+take it. An answer to a status that is not yet due waits in the inbox for its
 own cycle, so a quick controller's answer keeps one step of delay.
 """
 
@@ -64,6 +65,9 @@ class CommandReader:
         self._newest_sequence = -1  # of the command last chosen
         self.candidate = np.zeros(CANDIDATE_SIZE)
         self.flags = 0  # bits for the gate's decision of this cycle
+        # Whether a hold command releases the session: not in a protective stop, where the
+        # hold is the first half of the owner's re-arm (the station sets it every cycle).
+        self.hold_releases = True
         self.status_flags = 0  # bits for the next status (refusals since the last one)
 
     def on_message(self, data: bytes):
@@ -114,7 +118,7 @@ class CommandReader:
             candidate[3:] = chosen.leg_forces
             self._newest_sequence = chosen.status_sequence
             self.last_valid_cycle = cycle
-            if chosen.mode in (MODE_HOLD, MODE_STOP):
+            if chosen.mode == MODE_STOP or (chosen.mode == MODE_HOLD and self.hold_releases):
                 self.owner = None  # released: another controller may take the session
         self.status_flags |= self.flags
         return candidate

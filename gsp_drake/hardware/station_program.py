@@ -45,6 +45,7 @@ from gsp_drake.hardware.gate import (
     GateParameters,
     GateScratch,
 )
+from gsp_drake.hardware.gate import S as GATE_STATE
 from gsp_drake.hardware.messages import (
     COMMAND_CHANNEL,
     STATUS_CHANNEL,
@@ -74,6 +75,7 @@ from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.simulation.station import LOOP_GAP_LIMIT_M, Station, add_station
 
 HANDSHAKE_PERIOD_S = 0.02
+PROTECTIVE_STOP = GATE_STATE["protective_stop"]  # the gate's state index
 # The least time (in periods) a station leaves its controller between publishing a status and
 # its next step, which reads the answer: after a late step its time slips (a missed cycle)
 # instead of running the next step at once, before the controller could answer.
@@ -302,6 +304,7 @@ class StationRun:
         if not look_again:
             reader.new_cycle()
         self.bus.handle(0)
+        reader.hold_releases = not self.gate.x[PROTECTIVE_STOP]
         candidate = reader.read(k, answering_at_most=answering_at_most,
                                 published=self.published)
         if look_again and not candidate[0]:
