@@ -243,6 +243,8 @@ def test_forged_commands_and_statuses_move_nothing(netns, tmp_path, key):
     assert station["refused_unauthenticated"] > 1000 * 0.5
     assert station["controllers"] == [timing["controller_id"]]
     assert timing["statuses_refused_unauthenticated"] > 200
+    control = json.loads((tmp_path / "attacked" / "control" / "control.json").read_text())
+    assert control["refused_unauthenticated"] == timing["statuses_refused_unauthenticated"]
     forces = np.load(tmp_path / "attacked" / "station" / "station.npz")["leg_forces"]
     assert not np.any(np.all(forces == 200.0, axis=1))
 

@@ -499,22 +499,20 @@ class PeriodicLegController(LegController):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._guarded_update)
 
     def _guarded_update(self, context, discrete_state):
-        """``_update``, its errors a ``ControllerFailure`` (an input's divergence passes)."""
-        try:
-            return self._update(context, discrete_state)
-        except (DivergenceError, ControllerFailure):
-            raise
-        except Exception as error:
-            raise self._failure(context, f"in its update: {described(error)}") from error
+        return self._guarded(self._update, "update", context, discrete_state)
 
     def _guarded_initialize(self, context, discrete_state):
+        return self._guarded(self._initialize, "initialization", context, discrete_state)
+
+    def _guarded(self, method, what, context, discrete_state):
+        """``method`` (the subclass's update or initialization), its errors a
+        ``ControllerFailure`` naming ``what`` (an input's divergence passes)."""
         try:
-            return self._initialize(context, discrete_state)
+            return method(context, discrete_state)
         except (DivergenceError, ControllerFailure):
             raise
         except Exception as error:
-            raise self._failure(context, f"in its initialization: {described(error)}") \
-                from error
+            raise self._failure(context, f"in its {what}: {described(error)}") from error
 
     def _initialize(self, context, discrete_state):
         raise NotImplementedError

@@ -321,7 +321,8 @@ class ControllerNode:
         lengths), with its counts."""
         rows = self.rows()
         data = {"status": "ok", "controller": self.controller_name,
-                "scenario": self.scenario.name, "answered": len(rows.time)}
+                "scenario": self.scenario.name, "answered": len(rows.time),
+                "refused_unauthenticated": self.counts["refused_unauthenticated"]}
         if len(rows.time) > 1:
             data.update(tracking_metrics(rows.time, rows.leg_lengths - rows.desired_leg_lengths,
                                          rows.leg_forces, self.period,

@@ -75,6 +75,9 @@ from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.simulation.station import LOOP_GAP_LIMIT_M, Station, add_station
 
 HANDSHAKE_PERIOD_S = 0.02
+# gate.decision's entries by name
+_BITS, _APPLIED, _HOLDING, _STOP = (DECISION.index(name) for name in (
+    "fault_bits", "applied_sequence", "holding", "stop"))
 PROTECTIVE_STOP = GATE_STATE["protective_stop"]  # the gate's state index
 # The least time (in periods) a station leaves its controller between publishing a status and
 # its next step, which reads the answer: after a late step its time slips (a missed cycle)
@@ -270,7 +273,7 @@ class StationRun:
         self.gate.decide(k, scratch.candidate, self._true_lengths, self._readings[6:12],
                          into=scratch)
         r = self._readings
-        bits = int(scratch.decision[0])
+        bits = int(scratch.decision[_BITS])
         if r[24:30].max() > 0.5:
             bits |= lcmt_gsp_status.FAULT_CURRENT_LIMITED
         if not r[18:24].max() <= self._gap_limit:
@@ -318,7 +321,7 @@ class StationRun:
         counts = reader.counts
         link[len(DECISION):] = [counts[name] for name in COUNTS]
         self._link.touch()
-        self._stop = bool(gate.decision[4])
+        self._stop = bool(gate.decision[_STOP])
         return True
 
     def start(self, *, wait: float | None = None, pump: Callable[[], None] | None = None
@@ -377,11 +380,11 @@ class StationRun:
         """Keeps the intervals the station held for want of a valid command (after the
         first one it applied)."""
         decision = self.gate.decision
-        holding = decision[3] != 0.0
+        holding = decision[_HOLDING] != 0.0
         if not self._started:
             self._started = not holding
             return
-        bits = int(decision[0])
+        bits = int(decision[_BITS])
         reason = "" if not holding else "protective stop" if bits & \
             lcmt_gsp_status.FAULT_PROTECTIVE_STOP else "stop commanded" if bits & \
             lcmt_gsp_status.FAULT_STOPPING else "hold commanded" if bits & \
@@ -467,7 +470,7 @@ class StationRun:
             # A last look for a late answer to status k-2 before the step that applies it.
             started = now()
             self._decide(k - 1, answering_at_most=k - 2, look_again=True)
-            applied[k - 1] = decision[1]
+            applied[k - 1] = decision[_APPLIED]
             if self._stop:
                 self.stop_reason = "a stop command"
                 break
