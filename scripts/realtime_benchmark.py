@@ -176,6 +176,12 @@ def summary(runs):
         "station_cycle_p50_s": median(s.get("station_cycle_p50_s") for _, s, *_ in runs),
         "station_on_time_share": median(s["on_time_share"] for _, s, *_ in runs),
         "station_late_cycles": median(s["station_missed_realtime_cycles"] for _, s, *_ in runs),
+        # The station's cycles over the period, and of those the ones alone (host stalls).
+        "station_cycles_over_period": median(s.get("station_cycles_over_period")
+                                             for _, s, *_ in runs),
+        "station_cycles_over_period_alone": median(s.get("station_cycles_over_period_alone")
+                                                   for _, s, *_ in runs),
+        "station_cycle_p999_s": median(s.get("station_cycle_p999_s") for _, s, *_ in runs),
         "tracking_error_m": median(max(m.get("average_tracking_error_m") or [float("nan")])
                                    for *_, m, _ in runs),
         "controller_exit": [status for *_, status in runs],
@@ -279,6 +285,11 @@ def main(argv=None):
                   f"({r['station_late_cycles'] / (args.duration * 1000):.2%}) | "
                   f"{'met' if met else 'not met'} | "
                   f"{'met' if late_ok(r, args.duration) else 'not met'} |")
+        print("\nthe station's cycles over the period (medians): "
+              + "; ".join(f"{c}: {r['station_cycles_over_period']}, of which alone "
+                          f"{r['station_cycles_over_period_alone']}, cycle p99.9 "
+                          f"{_us(r['station_cycle_p999_s'])} us"
+                          for c, r in results["controllers"].items()))
     if results["variants"]:
         print(f"\nfinite_time_smc, {args.variant_duration:g} s each, one setting added at a "
               "time:\n")

@@ -141,7 +141,11 @@ def test_two_processes_at_1_khz_track_as_the_in_process_run(netns, tmp_path, key
     assert set(station_timing) >= {"latency_p50_s", "latency_p99_s", "latency_max_s",
                                    "cycles", "late", "missed", "on_time_share"}
     assert {"compute_p50_s", "compute_p99_s"} <= set(timing)
-    assert {"station_cycle_p50_s", "station_cycle_p99_s"} <= set(station_timing)
+    assert {"station_cycle_p50_s", "station_cycle_p99_s", "station_cycle_p999_s",
+            "station_cycles_over_period", "station_cycles_over_period_alone"} <= \
+        set(station_timing)
+    assert station_timing["station_cycles_over_period_alone"] <= \
+        station_timing["station_cycles_over_period"]
     ratio = np.array(metrics["average_tracking_error_m"]) / np.array(
         reference["average_tracking_error_m"])
     # The bounds (>= 99 % of statuses answered within the period, tracking within

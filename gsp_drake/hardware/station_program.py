@@ -556,7 +556,13 @@ class StationRun:
         if cycle_s.size:  # the wall time of each paced cycle: last look, step, publish, read
             notes.update({f"station_cycle_{name}_s": float(value) for name, value in (
                 ("p50", np.percentile(cycle_s, 50)), ("p99", np.percentile(cycle_s, 99)),
-                ("max", cycle_s.max()))})
+                ("p999", np.percentile(cycle_s, 99.9)), ("max", cycle_s.max()))})
+            # Cycles longer than the period, and how many of them came alone (the others
+            # follow a long one: a burst): isolated ones are the host's stalls.
+            over = np.flatnonzero(cycle_s > h)
+            notes["station_cycles_over_period"] = int(over.size)
+            notes["station_cycles_over_period_alone"] = int(
+                np.count_nonzero(np.diff(over, prepend=-2) > 1))
         paced = np.isfinite(self.applied_at_step)
         if paced.any():
             step = np.flatnonzero(paced) + 1  # cycle j steps from t_(j-1) to t_j
