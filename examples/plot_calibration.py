@@ -19,8 +19,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from gsp_drake import GspGeometry
-from gsp_drake.kinematics import calibration
-from gsp_drake.study import calibration_report
+from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import report as calibration_report
 
 out = Path(os.environ.get("GSP_DRAKE_EXAMPLES_OUT", "gallery_out")) / "calibration"
 out.mkdir(parents=True, exist_ok=True)

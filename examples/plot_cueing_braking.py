@@ -6,8 +6,8 @@ A driving simulator turns the vehicle's motion (specific force and angular veloc
 driver's head) into platform motion that fits the workspace: the classical washout filter
 (a Drake Diagram), the closed loop tracking its poses, and a vestibular model applied to the
 vehicle's motion and to the platform's. ``gsp-drake cue braking_stop --out DIR`` does the
-same; here :func:`~gsp_drake.study.cue_report.plan_cue` and
-:func:`~gsp_drake.study.cue_report.run_cue`.
+same; here :func:`~gsp_drake.cueing.report.plan_cue` and
+:func:`~gsp_drake.cueing.report.run_cue`.
 
 The braking stop is a hard case for the classical filter: the sustained −6 m/s² needs 38° of
 tilt, which the 3 °/s tilt rate limit cannot reach before the car has stopped, so the driver
@@ -20,8 +20,9 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from gsp_drake.study import cue_report, plots
-from gsp_drake.study.motion_csv import load_manoeuvre
+from gsp_drake.cueing import figures as plots
+from gsp_drake.cueing import report as cue_report
+from gsp_drake.cueing.motion_csv import load_manoeuvre
 
 out = Path(os.environ.get("GSP_DRAKE_EXAMPLES_OUT", "gallery_out")) / "cue"
 out.mkdir(parents=True, exist_ok=True)

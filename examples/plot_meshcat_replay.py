@@ -2,7 +2,7 @@
 A Meshcat replay
 ================
 
-:func:`~gsp_drake.study.replay.write_replay` turns any run into a self-contained HTML file:
+:func:`~gsp_drake.simulation.replay.write_replay` turns any run into a self-contained HTML file:
 Drake's Meshcat recording of the plant's scene graph, made from the run's logs (nothing is
 simulated again), which opens from disk with no network and loops. The desired pose is the
 translucent green ghost platform, the FK estimate the red-green-blue frame. On the command
@@ -18,7 +18,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 from gsp_drake import build_closed_loop, load_scenario, simulate
-from gsp_drake.study.replay import write_replay
+from gsp_drake.simulation.replay import write_replay
 
 out = Path(os.environ.get("GSP_DRAKE_EXAMPLES_OUT", "gallery_out")) / "replay"
 out.mkdir(parents=True, exist_ok=True)

@@ -6,8 +6,8 @@ Scoring a controller
 Case 2, Case 3 with three steps, a robustness grid, sensor faults) and writes a scorecard
 beside the paper's five, computed by the same battery. Here two parts of that battery,
 Case 2 and the Case 3 steps, for the super-twisting controller, through the same code
-(:func:`~gsp_drake.study.battery.battery_sweeps`, :func:`~gsp_drake.study.sweep.run_studies`,
-:func:`~gsp_drake.study.battery.score`), against the reference rows shipped with the package.
+(:func:`~gsp_drake.scoring.battery.battery_sweeps`, :func:`~gsp_drake.sweeps.sweep.run_studies`,
+:func:`~gsp_drake.scoring.battery.score`), against the reference rows shipped with the package.
 """
 
 # %%
@@ -17,7 +17,8 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from gsp_drake.study import battery, scorecard, sweep
+from gsp_drake.scoring import battery, scorecard
+from gsp_drake.sweeps import sweep
 
 controller = "super_twisting"
 out = Path(os.environ.get("GSP_DRAKE_EXAMPLES_OUT", "gallery_out")) / "score"

@@ -5,7 +5,7 @@ A sweep on Dask and its heatmap
 A sweep is a YAML spec: a scenario, controllers, and a grid over the scenario's dotted field
 names (and controller parameters); ``gsp-drake sweep SPEC --out DIR`` runs it on a Dask
 cluster, one row per run in ``DIR/results.csv``, resumable. From Python it is
-:func:`~gsp_drake.study.sweep.run_sweep`. Each worker builds one Diagram per structure and
+:func:`~gsp_drake.sweeps.sweep.run_sweep`. Each worker builds one Diagram per structure and
 reruns it with a new Context for the values a Context holds (here the mass scale and the
 step force), so the nine runs below build one Diagram per worker.
 
@@ -22,7 +22,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from gsp_drake.study.sweep import read_results, run_sweep
+from gsp_drake.sweeps.sweep import read_results, run_sweep
 
 out = Path(os.environ.get("GSP_DRAKE_EXAMPLES_OUT", "gallery_out")) / "sweep"
 SPEC = """\

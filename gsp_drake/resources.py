@@ -34,5 +34,5 @@ def scenario_dir():
 
 def sweep_spec_dir():
     """The folder of the shipped sweep specs (the README's studies)."""
-    with as_file(files("gsp_drake.study").joinpath("sweeps")) as path:
+    with as_file(files("gsp_drake.sweeps").joinpath("specs")) as path:
         return Path(path)

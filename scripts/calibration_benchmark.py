@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from gsp_drake import GspGeometry
-from gsp_drake.kinematics import calibration
-from gsp_drake.study import calibration_report as report
+from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import report
 
 GOAL_S = 1.0
 

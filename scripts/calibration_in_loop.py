@@ -16,10 +16,10 @@ import argparse
 import numpy as np
 
 from gsp_drake import GspGeometry
-from gsp_drake.kinematics import calibration
+from gsp_drake.calibration import model as calibration
 from gsp_drake.kinematics.rotations import quaternion_conjugate, quaternion_multiply
+from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
-from gsp_drake.study.cases import run_metrics
 
 
 def pose_errors(signals, final_window=1.0):

@@ -22,8 +22,8 @@ import time
 import numpy as np
 
 from gsp_drake import GspGeometry
-from gsp_drake.kinematics import calibration
-from gsp_drake.study import calibration_report as report
+from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import report
 
 TRACKER_STD = 10e-6
 READING_STD = 1e-6

@@ -45,11 +45,11 @@ from gsp_drake.control.base import LegController as _Base
 from gsp_drake.kinematics import Workspace, sample_poses
 from gsp_drake.model import add_gsp
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
-from gsp_drake.simulation.disturbance import PlatformDisturbance
-from gsp_drake.simulation.drives import ElectricLegDrives
-from gsp_drake.simulation.dynamics_model import LegSpaceDynamicsSystem
-from gsp_drake.simulation.estimator import FkEstimator
-from gsp_drake.simulation.watchdog import LoopClosureWatchdog
+from gsp_drake.stack.dynamics_model import LegSpaceDynamicsSystem
+from gsp_drake.stack.estimator import FkEstimator
+from gsp_drake.station.disturbance import PlatformDisturbance
+from gsp_drake.station.drives.electric import ElectricLegDrives
+from gsp_drake.station.watchdog import LoopClosureWatchdog
 
 
 class ComputedForce(LegController):
@@ -205,10 +205,10 @@ def cueing_figures(scenario, repeats, manoeuvre="braking_stop"):
     ``scenario.duration`` s: the braking stop's onset is at 1 s)."""
     from pydrake.systems.primitives import LogVectorOutput
 
-    from gsp_drake.simulation.cueing import make_cueing_filter, simulate_cueing
-    from gsp_drake.simulation.desired_trajectory import DesiredSamples
-    from gsp_drake.study import cue_report
-    from gsp_drake.study.motion_csv import VehicleMotion, load_manoeuvre
+    from gsp_drake.cueing import report as cue_report
+    from gsp_drake.cueing.motion_csv import VehicleMotion, load_manoeuvre
+    from gsp_drake.cueing.washout import make_cueing_filter, simulate_cueing
+    from gsp_drake.stack.desired_trajectory import DesiredSamples
 
     h, duration = scenario.time_step, scenario.duration
     steps = int(round(duration / h))

@@ -14,8 +14,8 @@ import sys
 import time
 from pathlib import Path
 
-from gsp_drake.study import cue_report
-from gsp_drake.study.motion_csv import MANOEUVRES, load_manoeuvre
+from gsp_drake.cueing import report as cue_report
+from gsp_drake.cueing.motion_csv import MANOEUVRES, load_manoeuvre
 
 AXES = "xyz"
 

@@ -16,8 +16,8 @@ import numpy as np  # noqa: E402
 
 from gsp_drake import files  # noqa: E402
 from gsp_drake.control.registry import resolve_controller  # noqa: E402
+from gsp_drake.paper.names import PAPER_CONTROLLERS  # noqa: E402
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate  # noqa: E402
-from gsp_drake.study.paper import PAPER_CONTROLLERS  # noqa: E402
 
 LEVELS = [1e-6, 1e-5, 1e-4, 1e-3]
 FAILED_LEG, FAILED_AT = 1, 1.0

@@ -15,8 +15,8 @@ from gsp_drake.control.registry import make_controller
 from gsp_drake.hardware.gate import LINK_STATUS
 from gsp_drake.hardware.over_lcm import simulate_over_lcm
 from gsp_drake.lcmtypes import lcmt_gsp_status
+from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation.scenarios import load_scenario
-from gsp_drake.study import cases
 
 
 def main(argv=None):
@@ -40,7 +40,7 @@ def main(argv=None):
         k0 = int(round(quiet / h))
         run = simulate_over_lcm(scenario, make_controller(args.controller),
                                 before_answer=lambda k, lcm, k0=k0: k < k0)
-        _, signals = cases.run_metrics(run.run)
+        _, signals = run_metrics(run.run)
         p = signals["true_position"]
         bits = signals["link_status"][:, LINK_STATUS.index("fault_bits")].astype(int)
         hold = np.flatnonzero(bits & lcmt_gsp_status.FAULT_COMMAND_EXPIRED)[0]

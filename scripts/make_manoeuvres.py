@@ -1,4 +1,4 @@
-"""Writes the shipped manoeuvres, gsp_drake/study/manoeuvres/*.csv, from documented vehicle
+"""Writes the shipped manoeuvres, gsp_drake/cueing/manoeuvres/*.csv, from documented vehicle
 motions (``python scripts/make_manoeuvres.py [--out DIR]``; a test checks the files are not
 stale).
 
@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gsp_drake.study.motion_csv import (
+from gsp_drake.cueing.motion_csv import (
     MANOEUVRES,
     VehicleMotion,
     manoeuvre_dir,
@@ -225,7 +225,7 @@ def manoeuvre_texts():
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None,
-                        help="folder (default: the package's gsp_drake/study/manoeuvres)")
+                        help="folder (default: the package's gsp_drake/cueing/manoeuvres)")
     args = parser.parse_args(argv)
     out = args.out or manoeuvre_dir()
     out.mkdir(parents=True, exist_ok=True)

@@ -1,5 +1,5 @@
 """Makes the scorecard's reference rows: the paper's five controllers through the battery
-(``gsp_drake/study/reference/scorecard_paper.csv``, shipped with the package).
+(``gsp_drake/scoring/reference/scorecard_paper.csv``, shipped with the package).
 
     python scripts/make_score_reference.py [--workers 2] [--out results/score_reference]
 
@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 
 from gsp_drake import files
-from gsp_drake.study import battery, scorecard
-from gsp_drake.study.paper import PAPER_CONTROLLERS
+from gsp_drake.paper.names import PAPER_CONTROLLERS
+from gsp_drake.scoring import battery, scorecard
 
 
 def main():

@@ -130,12 +130,12 @@ def link_check(netns, runs, scratch):
 
     from gsp_drake.control.registry import make_controller
     from gsp_drake.hardware.over_lcm import simulate_over_lcm
+    from gsp_drake.metrics import run_metrics
     from gsp_drake.simulation.scenarios import load_scenario
-    from gsp_drake.study import cases
 
     scenario = load_scenario("complex_trajectory", overlay=f"{{duration: {LINK_DURATION}}}")
     in_process = simulate_over_lcm(scenario, make_controller("finite_time_smc"))
-    reference = np.array(cases.run_metrics(in_process.run)[0]["average_tracking_error_m"])
+    reference = np.array(run_metrics(in_process.run)[0]["average_tracking_error_m"])
     rows = []
     for _ in range(runs):
         folder = Path(tempfile.mkdtemp(dir=scratch))

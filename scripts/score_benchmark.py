@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from gsp_drake.study import battery
+from gsp_drake.scoring import battery
 
 
 def main():

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from dask.distributed import Client, LocalCluster
 
-from gsp_drake.study import sweep
+from gsp_drake.sweeps import sweep
 
 
 def _spec(folder, runs, duration):
@@ -36,7 +36,7 @@ def _rss(client):
 def timed(spec, workers, out):
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        client.run(lambda: __import__("gsp_drake.study.sweep"))  # imports, before timing
+        client.run(lambda: __import__("gsp_drake.sweeps.sweep"))  # imports, before timing
         start = time.perf_counter()
         sweep.run_sweep(spec, out, scheduler=cluster.scheduler_address, log=lambda *_: None)
         return time.perf_counter() - start
@@ -45,7 +45,7 @@ def timed(spec, workers, out):
 def memory(warm_up, spec, out):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        client.run(lambda: __import__("gsp_drake.study.sweep"))
+        client.run(lambda: __import__("gsp_drake.sweeps.sweep"))
         start = _rss(client)
         sweep.run_sweep(warm_up, Path(out) / "warm", scheduler=cluster.scheduler_address,
                         log=lambda *_: None)

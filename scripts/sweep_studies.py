@@ -28,8 +28,8 @@ from gsp_drake.kinematics.initializers import load_or_train  # noqa: E402
 from gsp_drake.kinematics.poses import rpy_quaternion  # noqa: E402
 from gsp_drake.kinematics.rotations import rotation_angle_between  # noqa: E402
 from gsp_drake.kinematics.workspace import is_admissible  # noqa: E402
-from gsp_drake.study import sweep  # noqa: E402
-from gsp_drake.study.paper import PAPER_CONTROLLERS  # noqa: E402
+from gsp_drake.paper.names import PAPER_CONTROLLERS  # noqa: E402
+from gsp_drake.sweeps import sweep  # noqa: E402
 
 LIMIT_M = 1e-3
 

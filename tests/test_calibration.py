@@ -1,4 +1,4 @@
-"""Kinematic calibration (gsp_drake.kinematics.calibration, gsp-drake calibrate): the
+"""Kinematic calibration (gsp_drake.calibration.model, gsp-drake calibrate): the
 identification Jacobian against finite differences, recovery of a known 'built' platform, the
 gauge (what poses without rotation cannot identify, named), the noise model against the scatter
 of repeated fits, planned poses against random ones, FK with leg reading offsets, and the
@@ -12,10 +12,11 @@ import pytest
 import yaml
 
 from gsp_drake import GspGeometry, cli
-from gsp_drake.kinematics import ForwardKinematics, calibration
+from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import report
+from gsp_drake.kinematics import ForwardKinematics
 from gsp_drake.kinematics.poses import dual_quaternion, inverse_kinematics, rpy_quaternion
 from gsp_drake.kinematics.rotations import quaternion_from_rotation_vector, quaternion_multiply
-from gsp_drake.study import calibration_report as report
 
 TRACKER_STD = 10e-6
 READING_STD = 1e-6

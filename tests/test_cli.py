@@ -121,7 +121,7 @@ def test_a_push_to_the_stroke_is_an_event_of_a_valid_run(tmp_path):
 
 
 def test_an_interrupted_reproduce_says_what_completed(tmp_path, capsys, monkeypatch):
-    from gsp_drake.study import cases
+    from gsp_drake.paper import cases
 
     real, calls = cases.run_scenario, []
 

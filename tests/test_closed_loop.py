@@ -8,11 +8,12 @@ from gsp_drake.cli import main
 from gsp_drake.control import LegController
 from gsp_drake.control.registry import make_controller
 from gsp_drake.errors import ControllerFailure
+from gsp_drake.metrics import run_metrics
+from gsp_drake.paper.cases import run_case
+from gsp_drake.paper.names import PAPER_CONTROLLERS
 from gsp_drake.simulation import build_closed_loop, simulate
-from gsp_drake.simulation.estimator import FkEstimator
 from gsp_drake.simulation.scenarios import load_scenario, scenario_names
-from gsp_drake.study.cases import run_case, run_metrics
-from gsp_drake.study.paper import PAPER_CONTROLLERS
+from gsp_drake.stack.estimator import FkEstimator
 
 ALL = PAPER_CONTROLLERS
 

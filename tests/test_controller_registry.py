@@ -19,8 +19,8 @@ from gsp_drake.control.registry import (
     register_controller,
     resolve_controller,
 )
+from gsp_drake.paper.names import PAPER_CONTROLLERS
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
-from gsp_drake.study.paper import PAPER_CONTROLLERS
 
 USER_MODULE = '''
 import dataclasses
@@ -276,7 +276,7 @@ def test_an_entry_point_that_does_not_load_is_refused(tmp_path, monkeypatch):
 def test_adding_controllers_leaves_the_paper_five(user_module, tmp_path, monkeypatch):
     import importlib
 
-    from gsp_drake.study import cases
+    from gsp_drake.paper import cases
 
     before = tuple(PAPER_CONTROLLERS)
     register_controller("extra_one", importlib.import_module(user_module).Zero)

@@ -9,15 +9,15 @@ import pytest
 
 from gsp_drake import ForwardKinematics
 from gsp_drake.cli import main
+from gsp_drake.cueing.figures import CUE_AXES
+from gsp_drake.cueing.motion_csv import COLUMNS, VehicleMotion, load_manoeuvre, write_motion_csv
+from gsp_drake.cueing.report import quaternion_rpy, resolve_motion
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import inverse_kinematics
 from gsp_drake.kinematics.trajectories import PoseTrajectory, Term, TrajectoryConfig
 from gsp_drake.simulation.closed_loop import build_closed_loop
-from gsp_drake.simulation.desired_trajectory import DesiredSamples
 from gsp_drake.simulation.scenarios import ScenarioConfig
-from gsp_drake.study.cue_report import quaternion_rpy, resolve_motion
-from gsp_drake.study.motion_csv import COLUMNS, VehicleMotion, load_manoeuvre, write_motion_csv
-from gsp_drake.study.plots import CUE_AXES
+from gsp_drake.stack.desired_trajectory import DesiredSamples
 
 G = 9.81
 AXES = ("x", "y", "z")

@@ -10,19 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from gsp_drake.kinematics.poses import rpy_quaternion
-from gsp_drake.simulation.cueing import (
-    CueingParameters,
-    make_cueing_filter,
-    simulate_cueing,
-)
-from gsp_drake.study.cueing_workspace import (
-    DEFAULT_MARGIN,
-    evaluate_cueing,
-    run_margins,
-    workspace_scale,
-)
-from gsp_drake.study.motion_csv import (
+from gsp_drake.cueing.motion_csv import (
     MANOEUVRES,
     VehicleMotion,
     load_manoeuvre,
@@ -32,13 +20,25 @@ from gsp_drake.study.motion_csv import (
     resample,
     write_motion_csv,
 )
-from gsp_drake.study.vestibular import (
+from gsp_drake.cueing.vestibular import (
     CANALS,
     OTOLITHS,
     perceived,
     perception_errors,
     platform_motion,
 )
+from gsp_drake.cueing.washout import (
+    CueingParameters,
+    make_cueing_filter,
+    simulate_cueing,
+)
+from gsp_drake.cueing.workspace import (
+    DEFAULT_MARGIN,
+    evaluate_cueing,
+    run_margins,
+    workspace_scale,
+)
+from gsp_drake.kinematics.poses import rpy_quaternion
 from tests.conftest import load_script
 
 G = 9.81
@@ -172,7 +172,7 @@ def test_commanded_leg_trajectory_is_causal():
     state and input at k (D = 0). Two motions equal up to the sample at 0.6 s give the same
     samples, to the bit, up to that step."""
     from gsp_drake.geometry import GspGeometry
-    from gsp_drake.simulation.desired_trajectory import DesiredSamples
+    from gsp_drake.stack.desired_trajectory import DesiredSamples
 
     geometry = GspGeometry.default()
     rng = np.random.default_rng(11)

@@ -14,20 +14,22 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain
 
 from gsp_drake.errors import DivergenceError
+from gsp_drake.metrics import current_limit_events
 from gsp_drake.model.plant import add_gsp
-from gsp_drake.simulation.drives import (
+from gsp_drake.station.drives.config import (
     DEFAULT_DRIVE_PRESET,
     DRIVE_NUMBERS,
     DriveConfig,
     DriveParameters,
+    drive_preset_names,
+    load_drive_preset,
+    resolve_drives,
+)
+from gsp_drake.station.drives.electric import (
     add_drives,
     add_leg_drives,
     apply_drive_parameters,
     apply_leg_drive_parameters,
-    current_limit_events,
-    drive_preset_names,
-    load_drive_preset,
-    resolve_drives,
     set_leg_drive_defaults,
 )
 

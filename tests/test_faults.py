@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
-from gsp_drake.study.cases import run_metrics
 
 
 def _scenario(duration=0.6, **faults):

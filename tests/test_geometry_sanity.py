@@ -13,9 +13,9 @@ from gsp_drake import GspGeometry
 from gsp_drake.cli import main
 from gsp_drake.geometry import HOME_CONDITION_LIMIT, min_leg_distances
 from gsp_drake.kinematics import design
+from gsp_drake.paper import workspace_report
 from gsp_drake.simulation import build_closed_loop, load_scenario
 from gsp_drake.simulation.scenarios import DisturbanceConfig
-from gsp_drake.study import workspace_report
 
 
 def _micro_platform(geometry):

@@ -4,8 +4,9 @@ that needs it gets the same matrix from it."""
 import numpy as np
 import pytest
 
+from gsp_drake.calibration import model as calibration
 from gsp_drake.jacobian import leg_jacobian_rows, leg_jacobians
-from gsp_drake.kinematics import calibration, design, inverse_kinematics, leg_jacobian, lm_kernels
+from gsp_drake.kinematics import design, inverse_kinematics, leg_jacobian, lm_kernels
 from gsp_drake.kinematics.rotations import quaternion_from_rotation_vector, quaternion_multiply
 
 

@@ -8,9 +8,18 @@ from pathlib import Path
 import gsp_drake
 
 PACKAGE = Path(gsp_drake.__file__).resolve().parent
-# Bottom to top; docs/concepts.md ("The layers") states the same rule.
-LAYERS = ["lcmtypes", "errors", "files", "resources", "small_matrices", "jacobian", "geometry",
-          "kinematics", "model", "control", "simulation", "study", "hardware", "cli"]
+# Bottom to top, a level a tuple: a module imports from its own package or from a level below
+# (two packages of one level, ``station`` and ``stack``, never import each other).
+# docs/concepts.md ("The layers") states the same rule.
+LEVELS = [("lcmtypes", "errors", "files", "resources", "small_matrices", "jacobian", "plotting",
+           "checks"),
+          ("geometry",), ("kinematics",), ("model",), ("control",), ("station", "stack"),
+          ("simulation",), ("metrics",), ("hardware",), ("calibration",), ("cueing",),
+          ("sweeps",), ("scoring",), ("paper",), ("cli",)]
+LAYERS = [name for level in LEVELS for name in level]
+_LEVEL = {name: index for index, level in enumerate(LEVELS) for name in level}
+# The bottom level's modules are independent helpers: they may import one another.
+_BOTTOM = set(LEVELS[0])
 
 
 def _module_name(path):
@@ -27,8 +36,8 @@ def _imports(path):
             found.update(a.name for a in node.names if a.name.startswith("gsp_drake"))
         elif isinstance(node, ast.ImportFrom) and node.module and \
                 node.module.startswith("gsp_drake"):
-            # "from gsp_drake.study import cases" imports the module gsp_drake.study.cases;
-            # "from gsp_drake.study import CASES" a name of the package gsp_drake.study.
+            # "from gsp_drake.paper import cases" imports the module gsp_drake.paper.cases;
+            # "from gsp_drake.paper import reproduce" a name of the package gsp_drake.paper.
             for alias in node.names:
                 target = f"{node.module}.{alias.name}"
                 is_module = (PACKAGE.parent / target.replace(".", "/")).with_suffix(".py")
@@ -40,7 +49,14 @@ def _layer(module):
     parts = module.split(".")
     if len(parts) == 1:
         return None  # the package's own __init__: the public names, above every layer
-    return LAYERS.index(parts[1])
+    return parts[1]
+
+
+def _allowed(source, target):
+    """Whether layer ``source`` may import layer ``target``."""
+    if source == target or (source in _BOTTOM and target in _BOTTOM):
+        return True
+    return _LEVEL[target] < _LEVEL[source]
 
 
 def _graph():
@@ -62,9 +78,9 @@ def test_imports_go_down_the_layers_only():
         for target in imported:
             if target == "gsp_drake":
                 wrong.append(f"{module} imports the package top level")
-            elif _layer(target) > _layer(module):
-                wrong.append(f"{module} ({LAYERS[_layer(module)]}) imports {target} "
-                             f"({LAYERS[_layer(target)]})")
+            elif not _allowed(_layer(module), _layer(target)):
+                wrong.append(f"{module} ({_layer(module)}) imports {target} "
+                             f"({_layer(target)})")
     assert not wrong, "\n".join(wrong)
 
 
@@ -79,5 +95,5 @@ def test_no_import_cycle():
 
 def test_the_rule_catches_an_upward_import(tmp_path):
     bad = tmp_path / "bad.py"
-    bad.write_text("def f():\n    from gsp_drake.study.cases import run_case\n")
-    assert "gsp_drake.study.cases" in _imports(bad)
+    bad.write_text("def f():\n    from gsp_drake.paper.cases import run_case\n")
+    assert "gsp_drake.paper.cases" in _imports(bad)

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from gsp_drake import lcmtypes
+from gsp_drake.cli.hardware import link_key
 from gsp_drake.hardware.auth import KeyFileError, read_key, write_key
-from gsp_drake.hardware.commands import link_key
 from gsp_drake.hardware.messages import (
     FAULT_BITS,
     MODE_HOLD,

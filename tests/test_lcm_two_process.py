@@ -21,8 +21,8 @@ from gsp_drake.hardware.auth import write_key
 from gsp_drake.hardware.gate import LINK_STATUS
 from gsp_drake.hardware.over_lcm import simulate_over_lcm
 from gsp_drake.lcmtypes import lcmt_gsp_status
+from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation.scenarios import load_scenario
-from gsp_drake.study import cases
 
 URL = "udpm://239.255.76.67:7667?ttl=0"
 
@@ -130,7 +130,7 @@ def test_two_processes_at_1_khz_track_as_the_in_process_run(netns, tmp_path, key
     # The reference is the in-process run over LCM (memq, lockstep), which equals the direct
     # loop with one step of actuation delay to the last bit (tests/test_over_lcm.py).
     scenario = load_scenario("complex_trajectory", overlay=f"{{duration: {duration}}}")
-    reference, _ = cases.run_metrics(
+    reference, _ = run_metrics(
         simulate_over_lcm(scenario, make_controller("finite_time_smc")).run)
     timing, metrics, station_timing = _pair(netns, tmp_path / "run", duration, key)
     assert timing["cycles"] == round(duration * 1000) + 1

@@ -4,7 +4,7 @@ definition fills a column of the paper's Table 2)."""
 import numpy as np
 import pytest
 
-from gsp_drake.study.metrics import tracking_metrics
+from gsp_drake.metrics import tracking_metrics
 
 
 def test_average_effort_variation_and_peak():
@@ -56,8 +56,8 @@ def test_design_margins_of_a_run():
     """The margins a designer checks, on a Simulator run: the stroke margin equals the logged
     leg lengths' distance to the limits, the joint deflections are zero at home and grow with
     the motion, the condition number is the one at the logged poses."""
+    from gsp_drake.metrics import design_margins, run_metrics
     from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
-    from gsp_drake.study.cases import design_margins, run_metrics
 
     scenario = load_scenario("complex_trajectory")
     scenario.duration = 0.5

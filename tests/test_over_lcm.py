@@ -12,6 +12,7 @@ import pytest
 from gsp_drake.control.registry import make_controller
 from gsp_drake.hardware.controller_program import ControllerNode
 from gsp_drake.hardware.gate import LINK_STATUS, GateParameters
+from gsp_drake.hardware.link import with_actuation_delay
 from gsp_drake.hardware.messages import (
     COMMAND_CHANNEL,
     MODE_HOLD,
@@ -23,10 +24,9 @@ from gsp_drake.hardware.messages import (
 )
 from gsp_drake.hardware.over_lcm import simulate_over_lcm
 from gsp_drake.lcmtypes import lcmt_gsp_command, lcmt_gsp_status
+from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
-from gsp_drake.simulation.lcm_link import with_actuation_delay
 from gsp_drake.simulation.scenarios import load_scenario
-from gsp_drake.study import cases
 
 H = 1e-3
 SESSION, OWNER, OTHER = 0x5E55_1011, 0x0C0_FFEE, 0xBAD_C0DE
@@ -81,8 +81,8 @@ def test_case2_over_lcm_tracks_within_2x_of_the_direct_run_and_differs_from_a_se
     scenario = _scenario(2.0)
     over = simulate_over_lcm(scenario, make_controller("finite_time_smc"))
     direct = simulate(build_closed_loop(scenario, "finite_time_smc"))
-    over_metrics, _ = cases.run_metrics(over.run)
-    direct_metrics, _ = cases.run_metrics(direct)
+    over_metrics, _ = run_metrics(over.run)
+    direct_metrics, _ = run_metrics(direct)
     ratio = np.array(over_metrics["average_tracking_error_m"]) / np.array(
         direct_metrics["average_tracking_error_m"])
     assert np.all(ratio < 2.0), ratio
@@ -286,7 +286,7 @@ def test_the_envelope_clamps_forces_and_a_runaway_is_a_protective_stop():
     stopped = np.flatnonzero(bits & lcmt_gsp_status.FAULT_PROTECTIVE_STOP)
     assert stopped.size and stopped[0] < 110
     assert np.all(bits[stopped[0]:] & lcmt_gsp_status.FAULT_HOLD)  # kept: not re-armed
-    _, signals = cases.run_metrics(run.run)
+    _, signals = run_metrics(run.run)
     low, high = run.run.loop.geometry.stroke_limits
     legs = signals["leg_lengths"]
     assert legs.min() > low and legs.max() < high  # braked inside the stroke
@@ -408,7 +408,7 @@ def test_a_silent_controller_leaves_the_platform_held_where_it_was():
     # The last command answered status 299 (applied from step 300): it expires 5 ms later.
     assert held[0] == quiet_from - 1 + expire_steps + 1
     assert np.all(bits[held[0]:] & lcmt_gsp_status.FAULT_COMMAND_EXPIRED)
-    _, signals = cases.run_metrics(run.run)
+    _, signals = run_metrics(run.run)
     p = signals["true_position"]
     speed = np.linalg.norm(p[quiet_from] - p[quiet_from - 1]) / H
     assert speed > 0.1  # it was moving when its controller went silent

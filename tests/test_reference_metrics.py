@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gsp_drake.study.cases import run_case
-from gsp_drake.study.paper import CASES, PAPER_CONTROLLERS
+from gsp_drake.paper.cases import run_case
+from gsp_drake.paper.names import CASES, PAPER_CONTROLLERS
 
 REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_metrics.json").read_text())
 SMOOTH = {"pd", "adaptive_pid"}

@@ -10,7 +10,7 @@ import numpy as np
 from pydrake.geometry import Meshcat
 
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
-from gsp_drake.study.replay import write_replay
+from gsp_drake.simulation.replay import write_replay
 
 BROWSER_WINDOW = "1280,800"  # the conftest's browser
 

@@ -11,8 +11,17 @@ import pytest
 from pydrake.geometry import Meshcat
 
 from gsp_drake.cli import main
-from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
+from gsp_drake.plotting import PLOT_BUCKETS
+from gsp_drake.simulation import build_closed_loop, load_scenario, plots, simulate
 from gsp_drake.simulation.closed_loop import Run
+from gsp_drake.simulation.replay import (
+    MAX_REPLAY_BYTES,
+    MAX_REPLAY_FRAMES,
+    REPLAY_FRAMES_PER_SECOND,
+    quiet_drake_log,
+    replay_frames,
+    write_replay,
+)
 from gsp_drake.simulation.scenarios import (
     MAX_RUN_BYTES,
     MAX_TIME_STEP,
@@ -20,15 +29,6 @@ from gsp_drake.simulation.scenarios import (
     RUN_FIXED_BYTES,
     ScenarioConfig,
     _bytes,
-)
-from gsp_drake.study import plots
-from gsp_drake.study.replay import (
-    MAX_REPLAY_BYTES,
-    MAX_REPLAY_FRAMES,
-    REPLAY_FRAMES_PER_SECOND,
-    quiet_drake_log,
-    replay_frames,
-    write_replay,
 )
 
 from .conftest import load_script
@@ -95,7 +95,7 @@ def test_run_metrics_margins_of_a_long_run_are_those_computed_at_once(short_run)
     """run_metrics computes the design margins a block of steps at a time: over a run longer
     than a block (the real run's samples repeated, with one pose made extreme) they equal
     design_margins over all of it."""
-    from gsp_drake.study.cases import design_margins, run_metrics
+    from gsp_drake.metrics import design_margins, run_metrics
 
     s, n = short_run.signals, 45_001
     long = {key: np.resize(value, (n, *value.shape[1:])) for key, value in s.items()}
@@ -146,12 +146,12 @@ def test_plot_run_decimates_long_signals_and_keeps_their_extremes(tmp_path, monk
     lines = [line for ax in figure.axes for line in ax.get_lines()
              if isinstance(line, matplotlib.lines.Line2D)]
     assert len(lines) == 24  # e1, e2 raw and mean, force mean: six legs each
-    assert max(len(line.get_xdata()) for line in lines) <= 2 * plots.PLOT_BUCKETS
+    assert max(len(line.get_xdata()) for line in lines) <= 2 * PLOT_BUCKETS
     e1_leg1 = figure.axes[0].get_lines()[0].get_ydata()
     assert e1_leg1.max() == pytest.approx(1e3 * (s["leg_lengths"] - s["desired_leg_lengths"])
                                           [:, 0].max())
     band = figure.axes[2].collections[0].get_paths()[0].vertices
-    assert len(band) <= 4 * plots.PLOT_BUCKETS + 10 and band[:, 1].max() == 5000.0
+    assert len(band) <= 4 * PLOT_BUCKETS + 10 and band[:, 1].max() == 5000.0
 
 
 def test_plot_run_draws_a_short_run_as_it_is(tmp_path, monkeypatch):

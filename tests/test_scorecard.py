@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from gsp_drake.cli import main
+from gsp_drake.metrics import run_metrics
+from gsp_drake.paper.names import PAPER_CONTROLLERS
+from gsp_drake.scoring import battery, scorecard
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
-from gsp_drake.study import battery, scorecard
-from gsp_drake.study.cases import run_metrics
-from gsp_drake.study.paper import PAPER_CONTROLLERS
 
 
 @pytest.fixture(scope="module")

@@ -11,10 +11,10 @@ import pytest
 from pydrake.systems.primitives import Gain, LogVectorOutput
 
 from gsp_drake.cli import main
+from gsp_drake.metrics import run_metrics
 from gsp_drake.model import plant as plant_module
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
 from gsp_drake.simulation.closed_loop import holds_in_context
-from gsp_drake.study.cases import run_metrics
 
 SCENARIO = """base: complex_trajectory
 geometry: table1
@@ -187,7 +187,7 @@ def test_electric_drives_change_the_run_and_ideal_ones_do_not():
     assert "current_limited" not in a["events"] and b["events"]["current_limited"] == []
     assert np.mean(b["average_tracking_error_m"]) != np.mean(a["average_tracking_error_m"])
     # The currents the drives carry are the commanded forces over the force per amp, lagged.
-    from gsp_drake.simulation.drives import resolve_drives
+    from gsp_drake.station.drives.config import resolve_drives
 
     params = resolve_drives(electric.drives)
     currents, forces = signals["drive_currents"], signals["leg_forces"]
@@ -202,7 +202,7 @@ def test_a_calibrated_geometry_is_taken_by_the_loop_and_buys_accuracy(tmp_path, 
     import yaml
 
     from gsp_drake import GspGeometry
-    from gsp_drake.kinematics import calibration
+    from gsp_drake.calibration import model as calibration
 
     truth = calibration.perturbed_geometry(GspGeometry.default(), np.random.default_rng(3))
     (tmp_path / "truth.yaml").write_text(yaml.safe_dump(truth.to_dict()))

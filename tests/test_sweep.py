@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from gsp_drake.cli import main
+from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
-from gsp_drake.study.cases import run_metrics
-from gsp_drake.study.sweep import load_sweep, read_results, run_sweep
+from gsp_drake.sweeps.sweep import load_sweep, read_results, run_sweep
 
 SPEC = """scenario: vertical_lift
 duration: 0.2

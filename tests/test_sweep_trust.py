@@ -20,8 +20,8 @@ from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 
 from gsp_drake.cli import main
 from gsp_drake.resources import scenario_dir
-from gsp_drake.study.results_file import ResultsFile, whole_rows
-from gsp_drake.study.sweep import columns, load_sweep, read_results, run_sweep
+from gsp_drake.sweeps.results_file import ResultsFile, whole_rows
+from gsp_drake.sweeps.sweep import columns, load_sweep, read_results, run_sweep
 
 SCENARIO = (scenario_dir() / "vertical_lift.yaml").read_text()
 
@@ -118,7 +118,7 @@ def test_a_second_sweep_on_a_folder_is_refused_naming_the_holder(clean, tmp_path
     shutil.copytree(folder / "out", out)
     holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
         import sys, time
-        from gsp_drake.study.results_file import folder_lock
+        from gsp_drake.sweeps.results_file import folder_lock
         with folder_lock({str(out)!r}):
             print("locked", flush=True)
             time.sleep(60)

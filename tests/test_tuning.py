@@ -14,8 +14,8 @@ import yaml
 
 from gsp_drake.cli import build_parser, main
 from gsp_drake.control.registry import read_parameters_file
-from gsp_drake.study import tuning
-from gsp_drake.study.sweep import execute
+from gsp_drake.scoring import tuning
+from gsp_drake.sweeps.sweep import execute
 
 PD = {"parameters": {"kp": {"low": 500.0, "high": 20000.0, "log": True},
                      "kd": {"low": 5.0, "high": 300.0, "log": True}},

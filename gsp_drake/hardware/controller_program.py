@@ -44,11 +44,10 @@ from gsp_drake.hardware.messages import (
 from gsp_drake.hardware.timing import Timing, timing_from
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.lcmtypes import lcmt_gsp_status
-from gsp_drake.simulation.closed_loop import run_steps
-from gsp_drake.simulation.controller_stack import add_controller_stack
-from gsp_drake.simulation.desired_trajectory import DesiredSamples
-from gsp_drake.simulation.scenarios import ScenarioConfig
-from gsp_drake.study.metrics import tracking_metrics
+from gsp_drake.metrics import tracking_metrics
+from gsp_drake.simulation.scenarios import ScenarioConfig, run_steps
+from gsp_drake.stack.controller_stack import add_controller_stack
+from gsp_drake.stack.desired_trajectory import DesiredSamples
 
 
 class _Settable:
@@ -114,8 +113,8 @@ class ControllerNode:
         self.desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory),
                                                self.period, run_steps(scenario) + 1)
         builder = DiagramBuilder()
-        self.stack = add_controller_stack(builder, scenario, controller, geometry=geometry,
-                                          desired=self.desired,
+        self.stack = add_controller_stack(builder, scenario.stack_config(), controller,
+                                          geometry=geometry, desired=self.desired,
                                           with_estimator=controller.uses_model)
         for name in ("leg_lengths", "leg_velocities"):
             builder.ExportInput(self.stack.port(name), name)

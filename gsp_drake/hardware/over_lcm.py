@@ -16,8 +16,8 @@ from gsp_drake.hardware.bus import Bus
 from gsp_drake.hardware.controller_program import ControllerNode, ControllerStoppedError
 from gsp_drake.hardware.station_program import StationRun, build_hardware_station
 from gsp_drake.hardware.timing import Timing
-from gsp_drake.simulation.closed_loop import Run, run_steps
-from gsp_drake.simulation.scenarios import ScenarioConfig
+from gsp_drake.simulation.closed_loop import Run
+from gsp_drake.simulation.scenarios import ScenarioConfig, run_steps
 
 
 @dataclasses.dataclass

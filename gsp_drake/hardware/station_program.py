@@ -61,18 +61,17 @@ from gsp_drake.model.dynamics import make_leg_space_model
 from gsp_drake.model.plant import GspPlant
 from gsp_drake.simulation.closed_loop import (
     Run,
-    add_station_loggers,
     check_within_stroke,
     collect_signals,
-    run_steps,
     scenario_drives,
-    station_context,
 )
-from gsp_drake.simulation.desired_trajectory import DesiredSamples
-from gsp_drake.simulation.disturbance import PlatformDisturbance
-from gsp_drake.simulation.drives import DriveParameters
-from gsp_drake.simulation.scenarios import ScenarioConfig
-from gsp_drake.simulation.station import LOOP_GAP_LIMIT_M, Station, add_station
+from gsp_drake.simulation.scenarios import ScenarioConfig, run_steps
+from gsp_drake.stack.desired_trajectory import DesiredSamples
+from gsp_drake.station.builder import LOOP_GAP_LIMIT_M, Station, add_station
+from gsp_drake.station.context import station_context
+from gsp_drake.station.disturbance import PlatformDisturbance
+from gsp_drake.station.drives.config import DriveParameters
+from gsp_drake.station.loggers import add_station_loggers
 
 HANDSHAKE_PERIOD_S = 0.02
 # gate.decision's entries by name
@@ -95,7 +94,7 @@ READINGS = {"leg_lengths": slice(0, 6), "leg_velocities": slice(6, 12),
 @dataclasses.dataclass
 class HardwareStation:
     """The station's Diagram and what a run needs (the same attributes as a ``ClosedLoop``:
-    ``collect_signals`` and ``cases.run_metrics`` read it). ``desired``: the scenario's
+    ``collect_signals`` and ``gsp_drake.metrics.run_metrics`` read it). ``desired``: the scenario's
     desired samples, for the metrics only (the station does not use them: its controller has
     its own). ``key``: the bus's key (None: no tags, memq:// or --insecure)."""
 
@@ -121,7 +120,8 @@ class HardwareStation:
 
     def default_context(self) -> Context:
         """The scenario's Context (seeded, its mass mismatch and drives), as a closed loop's."""
-        return station_context(self.diagram, self.station, self.scenario)
+        return station_context(self.diagram, self.station, self.scenario.station_config(),
+                               random_seed=self.scenario.random_seed)
 
 
 def hold_inertia(geometry: GspGeometry, drives: DriveParameters | None) -> np.ndarray:
@@ -161,7 +161,8 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm | None = N
                                       run_steps(scenario) + 1)
     check_within_stroke(desired, geometry, scenario)
     builder = DiagramBuilder()
-    station = add_station(builder, scenario, geometry=geometry, drives=scenario_drives(scenario))
+    station = add_station(builder, scenario.station_config(), geometry=geometry,
+                          drives=scenario_drives(scenario))
     forces = builder.AddNamedSystem("leg_force_command", PassThrough(6))
     builder.ExportInput(forces.get_input_port(), "leg_force_command")
     builder.Connect(forces.get_output_port(), station.port("leg_force_command"))
@@ -171,7 +172,8 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm | None = N
     for k, name in enumerate(READINGS):
         builder.Connect(station.port(name), readings.get_input_port(k))
     builder.ExportOutput(readings.get_output_port(), "readings")
-    loggers = add_station_loggers(builder, scenario, station, leg_forces=forces.get_output_port(),
+    loggers = add_station_loggers(builder, station, time_step=scenario.time_step,
+                                  leg_forces=forces.get_output_port(),
                                   extra={"link_status": link_status.get_output_port()},
                                   forced=True)
     diagram = builder.Build()

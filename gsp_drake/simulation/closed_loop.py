@@ -17,18 +17,15 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from pydrake.common import RandomGenerator
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
-from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import (
     Context,
     Diagram,
     DiagramBuilder,
     OutputPort,
-    TriggerType,
 )
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import VectorLogSink
 
 from gsp_drake.control.base import LegController
 from gsp_drake.control.registry import make_controller
@@ -36,16 +33,18 @@ from gsp_drake.errors import DivergenceError
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.model.plant import GspPlant
-from gsp_drake.simulation.controller_stack import ControllerStack, add_controller_stack
-from gsp_drake.simulation.desired_trajectory import PORTS, DesiredSamples
-from gsp_drake.simulation.disturbance import PlatformDisturbance
-from gsp_drake.simulation.drives import DriveParameters, apply_drive_parameters, resolve_drives
-from gsp_drake.simulation.dynamics_model import LegSpaceDynamicsSystem
-from gsp_drake.simulation.estimator import FkEstimator
-from gsp_drake.simulation.scenarios import MAX_MASS_SCALE, ScenarioConfig
-from gsp_drake.simulation.station import LOOP_GAP_LIMIT_M, Station, add_station
+from gsp_drake.simulation.scenarios import ScenarioConfig, run_steps
 from gsp_drake.simulation.view import GhostUpdater, add_scene_extras
-from gsp_drake.simulation.watchdog import LoopClosureWatchdog
+from gsp_drake.stack.controller_stack import ControllerStack, add_controller_stack
+from gsp_drake.stack.desired_trajectory import PORTS, DesiredSamples
+from gsp_drake.stack.dynamics_model import LegSpaceDynamicsSystem
+from gsp_drake.stack.estimator import FkEstimator
+from gsp_drake.station.builder import LOOP_GAP_LIMIT_M, Station, add_station
+from gsp_drake.station.context import set_mass_scale, station_context
+from gsp_drake.station.disturbance import PlatformDisturbance
+from gsp_drake.station.drives.config import DriveParameters, resolve_drives
+from gsp_drake.station.loggers import add_station_loggers
+from gsp_drake.station.watchdog import LoopClosureWatchdog
 
 __all__ = ["LOOP_GAP_LIMIT_M", "ClosedLoop", "Run", "build_closed_loop", "holds_in_context",
            "simulate"]
@@ -144,7 +143,8 @@ class ClosedLoop:
         Returns:
             The root Context; ``Simulator(loop.diagram, context)`` gives ``simulate``'s run.
         """
-        return station_context(self.diagram, self.station, self.scenario)
+        return station_context(self.diagram, self.station, self.scenario.station_config(),
+                               random_seed=self.scenario.random_seed)
 
     def apply(self, root_context: Context, values: dict) -> Context:
         """Sets the values a Context holds, by dotted key.
@@ -206,47 +206,6 @@ class ClosedLoop:
         """
         plant_context = self.gsp.plant.GetMyContextFromRoot(root_context)
         return self.gsp.platform.get_mass(plant_context) / self.gsp.platform.default_mass()
-
-
-def station_context(diagram: Diagram, station: Station, scenario: ScenarioConfig) -> Context:
-    """A new Context of ``diagram`` (which holds ``station``) for ``scenario``'s run: its
-    random generator seeded by the scenario's ``random_seed``, the mass mismatch and the
-    drives' reflected inertia and viscous friction set."""
-    context = diagram.CreateDefaultContext()
-    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
-    set_mass_scale(station.gsp, context, scenario.uncertainty.mass_scale)
-    if station.drives is not None:  # reflected inertia and viscous friction
-        apply_drive_parameters(station.gsp, station.gsp.plant.GetMyMutableContextFromRoot(
-            context), station.drives.params)
-    return context
-
-
-def set_mass_scale(gsp: GspPlant, root_context: Context, scale: float):
-    """``ClosedLoop.set_mass_scale`` for the plant ``gsp`` in ``root_context``."""
-    def bad(why):
-        shown = scale.item() if isinstance(scale, np.generic) else scale
-        raise ValueError(f"ClosedLoop.set_mass_scale: scale = {shown!r}: {why}")
-
-    if isinstance(scale, bool) or not isinstance(
-            scale, (int, float, np.integer, np.floating)) or not np.isfinite(scale):
-        bad("must be a finite number")
-    if not 0 < scale <= MAX_MASS_SCALE:
-        bad(f"must be in (0, {MAX_MASS_SCALE:g}]")
-    plant_context = gsp.plant.GetMyMutableContextFromRoot(root_context)
-    for body in [gsp.platform, *gsp.lower, *gsp.upper]:
-        M = body.default_spatial_inertia()
-        body.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia(
-            _scaled(body.default_mass(), scale), M.get_com(), M.get_unit_inertia()))
-
-
-def _scaled(mass, scale):
-    """``mass`` x ``scale`` as ``GspGeometry.with_mass_scale`` computes it (bit for bit)."""
-    return float(scale) * mass
-
-
-def run_steps(scenario: ScenarioConfig) -> int:
-    """How many steps of ``time_step`` the scenario's duration takes."""
-    return int(round(scenario.duration / scenario.time_step))
 
 
 def check_within_stroke(desired: DesiredSamples, geometry: GspGeometry,
@@ -366,8 +325,9 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
     if drives is None:
         drives = scenario_drives(scenario)
     builder = DiagramBuilder()
-    station = add_station(builder, scenario, geometry=plant_geometry or geometry, drives=drives)
-    stack = add_controller_stack(builder, scenario, controller, geometry=geometry,
+    station = add_station(builder, scenario.station_config(),
+                          geometry=plant_geometry or geometry, drives=drives)
+    stack = add_controller_stack(builder, scenario.stack_config(), controller, geometry=geometry,
                                  desired=desired, with_estimator=with_estimator)
     builder.Connect(station.port("leg_lengths"), stack.port("leg_lengths"))
     builder.Connect(station.port("leg_velocities"), stack.port("leg_velocities"))
@@ -396,37 +356,8 @@ def _add_loggers(builder, scenario, station, stack):
     if stack.estimator is not None:
         extra = {"pose_estimate": stack.port("pose_estimate"),
                  "fk_status": stack.port("fk_status")}
-    return add_station_loggers(builder, scenario, station,
+    return add_station_loggers(builder, station, time_step=scenario.time_step,
                                leg_forces=stack.port("leg_force_command"), extra=extra)
-
-
-def add_station_loggers(builder: DiagramBuilder, scenario: ScenarioConfig, station: Station, *,
-                        leg_forces: OutputPort, extra: dict | None = None,
-                        forced: bool = False) -> dict[str, VectorLogSink]:
-    """A logger per signal of the station that ``collect_signals`` and the run's metrics
-    read (``leg_forces``: the port of the commanded forces), plus ``extra`` (name: port), each
-    sampled every step; ``forced``: sampled when its ``ForcedPublish`` is called instead (a
-    station over LCM samples after it has read the bus, so that a sample shows what its next
-    step applies)."""
-    logged = {
-        "plant_state": station.port("plant_state"),
-        "leg_forces": leg_forces,
-        "loop_closure_gaps": station.port("loop_closure_gaps"),
-    }
-    if station.sensor_faults is not None or np.any(station.geometry.leg_reading_offsets):
-        logged["measured_leg_lengths"] = station.port("leg_lengths")
-    if not station.commanded_is_applied:
-        logged["applied_leg_forces"] = station.port("applied_leg_forces")
-    if station.drives is not None:
-        logged["drive_currents"] = station.port("drive_currents")
-        logged["status"] = station.port("status")
-    logged.update(extra or {})
-    h = scenario.time_step
-    if forced:
-        return {key: LogVectorOutput(port, builder, publish_triggers={TriggerType.kForced})
-                for key, port in logged.items()}
-    return {key: LogVectorOutput(port, builder, publish_period=h)
-            for key, port in logged.items()}
 
 
 def _add_live_view(builder, meshcat, geometry, station, stack):

@@ -4,7 +4,6 @@ gsp_drake/simulation/scenarios/."""
 
 import copy
 import dataclasses
-import numbers
 import types
 import typing
 from pathlib import Path
@@ -19,71 +18,14 @@ from gsp_drake import files
 from gsp_drake.errors import one_line, shorten
 from gsp_drake.kinematics.trajectories import TrajectoryConfig
 from gsp_drake.resources import scenario_dir
-from gsp_drake.simulation.drives import DriveConfig
+from gsp_drake.stack.config import ControllerConfig, StackConfig
+from gsp_drake.station.config import MAX_MASS_SCALE, StationConfig, UncertaintyConfig
+from gsp_drake.station.disturbance_config import DisturbanceConfig, check_disturbance
+from gsp_drake.station.drives.config import DriveConfig
+from gsp_drake.station.faults_config import FaultsConfig
 
 if typing.TYPE_CHECKING:
     from gsp_drake.geometry import GspGeometry
-
-
-@dataclasses.dataclass
-class DisturbanceConfig:
-    """External force (N) and torque (N m) on the platform, world frame, at its origin;
-    optionally switching to ``step_force``/``step_torque`` at ``step_time`` (s)."""
-
-    force: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    torque: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    step_time: float | None = None
-    step_force: list[float] | None = None
-    step_torque: list[float] | None = None
-
-
-@dataclasses.dataclass
-class UncertaintyConfig:
-    """How the simulated plant differs from the controllers' nominal model: every body's
-    mass and rotational inertia (platform and leg sections) is ``mass_scale`` times nominal."""
-
-    mass_scale: float = 1.2
-
-
-@dataclasses.dataclass
-class FaultsConfig:
-    """Sensor and actuator faults of a run (all off by default). Legs are numbered 1-6.
-
-    - ``sensor_noise_std`` (m): Gaussian noise on each measured leg length, a new sample every
-      step, drawn by Drake's RandomSource from the scenario's ``random_seed`` (the same seed gives
-      the same run);
-    - ``sensor_resolution`` (m): encoder quantization, r_measured = resolution · round(r /
-      resolution);
-    - ``sensor_delay_steps``: the controller and the estimator see the leg lengths and
-      velocities of that many steps earlier;
-    - ``stuck_leg`` from ``stuck_time`` (s): that leg's sensor keeps reporting the length it
-      measured then; ``dropped_leg`` from ``dropped_time``: it reports NaN (no value). With no
-      measured value the FK estimator has no pose and a controller no force: the run stops as
-      diverged, naming the time and the signal; nothing downstream makes a value up;
-    - ``force_saturation`` (N): every leg force is clipped to ± that (an amplifier limit below
-      the plant's own effort limit);
-    - ``failed_leg`` from ``failed_time`` (s): that leg's force is zero from then on.
-
-    The faults act on the leg-length channel; leg velocities come from the plant (a separate
-    velocity sensor), delayed by ``sensor_delay_steps`` like the lengths. With any sensor fault
-    the measurement stream is a discrete-time system (``LegSensorFaults``) that the controller
-    reads at the step it was made, and the FK estimator (itself discrete-time) one step later:
-    the model then lags the measurement by one step (1 ms).
-    """
-
-    sensor_noise_std: float = 0.0
-    sensor_resolution: float = 0.0
-    sensor_delay_steps: int = 0
-    stuck_leg: int | None = None
-    stuck_time: float | None = None
-    dropped_leg: int | None = None
-    dropped_time: float | None = None
-    force_saturation: float | None = None
-    failed_leg: int | None = None
-    failed_time: float | None = None
-
-    def sensor_faults(self):
-        return bool(self.sensor_resolution or self.stuck_leg or self.dropped_leg)
 
 
 # Limits a scenario must respect, with the reason the message gives.
@@ -97,16 +39,6 @@ MAX_RUN_BYTES = 2 * 1024 ** 3  # what one run may take in memory (peak resident 
 # trajectory is a degree-1 B-spline (~300 B a step; a PiecewisePolynomial took ~7.5 KB).
 RUN_FIXED_BYTES = 500 * 1024 ** 2  # imports, Drake, compiling kernels, the Diagrams, Meshcat
 RUN_BYTES_PER_STEP = 2400
-MAX_MASS_SCALE = 10.0
-
-
-@dataclasses.dataclass
-class ControllerConfig:
-    """A scenario's controller: a shipped name or ``package.module:Class``, and its
-    parameters over the defaults (a number, or six for a per-leg parameter)."""
-
-    name: str = ""
-    parameters: dict = dataclasses.field(default_factory=dict)
 
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"  # LCM's default group, kept on the host
@@ -346,6 +278,17 @@ class ScenarioConfig:
             return NotImplemented
         return scenario_data(self) == scenario_data(other)
 
+    def station_config(self) -> StationConfig:
+        """The station's section of this scenario (its own objects, not copies)."""
+        return StationConfig(time_step=self.time_step, faults=self.faults,
+                             disturbance=self.disturbance, drives=self.drives,
+                             uncertainty=self.uncertainty)
+
+    def stack_config(self) -> StackConfig:
+        """The controller stack's section of this scenario."""
+        return StackConfig(time_step=self.time_step, fk_mode=self.fk_mode,
+                           controller=self.controller)
+
     def load_geometry(self) -> "GspGeometry":
         """The scenario's platform (ValueError naming the field).
 
@@ -387,43 +330,6 @@ def _inline_geometry(fields):
         path = Path(folder) / "geometry.yaml"
         path.write_text(yaml.safe_dump(fields))
         return GspGeometry.from_yaml(path)
-
-
-def _finite_number(value):
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) and \
-        bool(np.isfinite(value))
-
-
-def check_disturbance(config: DisturbanceConfig, duration: float | None = None):
-    """ValueError naming the field and its value for a disturbance a run cannot use; the one
-    check of ``ScenarioConfig.validate`` and ``PlatformDisturbance`` (``set_config``):
-    ``force``, ``torque`` and, when given, ``step_force`` and ``step_torque`` are 3 finite
-    numbers each; a ``step_time`` is a finite number in [0, ``duration``] (>= 0 when the
-    duration is not known) and comes with both step values."""
-    if not isinstance(config, DisturbanceConfig):
-        raise ValueError(f"disturbance must be a DisturbanceConfig, got {config!r}")
-    for field in ("force", "torque", "step_force", "step_torque"):
-        value = getattr(config, field)
-        if value is None and field.startswith("step_"):
-            continue
-        try:
-            good = len(value) == 3 and all(_finite_number(v) for v in value)
-        except TypeError:  # no length: a number, None
-            good = False
-        if not good:
-            shown = value.tolist() if isinstance(value, np.ndarray) else value
-            raise ValueError(f"disturbance.{field} = {shown!r}: must be 3 finite numbers")
-    when = config.step_time
-    if when is None:
-        return
-    if not _finite_number(when):
-        raise ValueError(f"disturbance.step_time = {when!r}: must be a finite number")
-    if duration is not None and not 0 <= when <= duration:
-        raise ValueError(f"disturbance.step_time = {when!r}: must be in [0, {duration:g}]")
-    if when < 0:
-        raise ValueError(f"disturbance.step_time = {when!r}: must be >= 0")
-    if config.step_force is None or config.step_torque is None:
-        raise ValueError(f"disturbance.step_time = {when!r}: needs step_force and step_torque")
 
 
 def _is_number(value):
@@ -642,3 +548,8 @@ def parse_scenario(text: str) -> ScenarioConfig:
                       "scenario text", None)
     config.name = raw.get("name", "")
     return config.validate()
+
+
+def run_steps(scenario: ScenarioConfig) -> int:
+    """How many steps of ``time_step`` the scenario's duration takes."""
+    return int(round(scenario.duration / scenario.time_step))

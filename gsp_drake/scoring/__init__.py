@@ -1,0 +1,2 @@
+"""Scoring controllers: the battery of runs, the scorecard, and tuning (objective, study,
+outputs)."""

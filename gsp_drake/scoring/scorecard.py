@@ -1,0 +1,143 @@
+"""``gsp-drake score``: a controller on the paper's battery, beside the paper's five.
+
+Writes ``scorecard.md``, ``scorecard.csv``, ``scorecard.json`` and ``scorecard.png``. The paper's
+five controllers are reference rows computed by the same battery and shipped in
+``gsp_drake/scoring/reference/scorecard_paper.csv`` (made by ``scripts/make_score_reference.py``);
+a controller scored now replaces its reference row.
+"""
+
+import csv
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from gsp_drake import files
+from gsp_drake.control.registry import resolve_controller
+from gsp_drake.scoring.battery import COLUMNS, GOALS, Scorecard, meets_goals
+from gsp_drake.scoring.battery import number as _number
+
+REFERENCE = Path(__file__).resolve().parent / "reference" / "scorecard_paper.csv"
+UNITS = {"case2_error_m": "m", "case2_convergence_steps": "steps", "case2_effort_N2s": "N² s",
+         "case2_force_tv_N": "N", "robustness_share": "share"}
+
+
+def read_reference(path=REFERENCE) -> list[dict]:
+    """The reference rows (the paper's five through the battery), numbers as floats."""
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows or list(rows[0]) != list(COLUMNS):
+        raise ValueError(f"{path}: not a scorecard (its columns are not {list(COLUMNS)})")
+    return [{k: (v if k == "controller" else _number(v)) for k, v in r.items()} for r in rows]
+
+
+def _csv(rows):
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: "" if row.get(k) is None else row[k] for k in COLUMNS})
+    return buffer.getvalue()
+
+
+def _format(value):
+    if value is None:
+        return "–"
+    if isinstance(value, float) and not value.is_integer() or abs(value) >= 1e5:
+        return f"{value:.3g}"
+    return f"{value:g}"
+
+
+def write_scorecard(cards: list[Scorecard], out, *, reference=None, command="") -> list[Path]:
+    """The scorecard files in ``out``: the scored controllers first, then the reference rows
+    of the paper's five not scored now. Returns the paths written."""
+    out = Path(out)
+    reference = read_reference() if reference is None else reference
+    scored = {card.controller for card in cards}
+    rows = [card.row for card in cards] + [r for r in reference if r["controller"] not in scored]
+    kinds = {card.controller: "scored" for card in cards} | {
+        r["controller"]: "reference" for r in reference if r["controller"] not in scored}
+    written = [out / "scorecard.csv", out / "scorecard.json", out / "scorecard.md",
+               out / "scorecard.png"]
+    files.write_text(written[0], _csv(rows))
+    files.write_json(written[1], {
+        "command": command, "columns": list(COLUMNS), "goals": GOALS,
+        "controllers": [{"controller": r["controller"], "kind": kinds[r["controller"]],
+                         "metrics": {k: r.get(k) for k in COLUMNS if k != "controller"},
+                         "goals_met": meets_goals(r),
+                         "failures": next((c.failures for c in cards
+                                           if c.controller == r["controller"]), [])}
+                        for r in rows]})
+    lines = [f"# Scorecard\n\n`{command}`\n" if command else "# Scorecard\n",
+             "| " + " | ".join(COLUMNS) + " | all goals |",
+             "|" + "---|" * (len(COLUMNS) + 1)]
+    for r in rows:
+        met = meets_goals(r)
+        mark = "✓" if all(met.values()) else f"{sum(met.values())}/{len(met)}"
+        label = r["controller"] + (" (reference)" if kinds[r["controller"]] == "reference"
+                                   else "")
+        lines.append("| " + " | ".join([label] + [_format(r.get(k)) for k in COLUMNS[1:]])
+                     + f" | {mark} |")
+    lines.append("")
+    lines.append("Goals (all at once): " + ", ".join(f"{k} ≤ {v:g}" for k, v in GOALS.items()))
+    for card in cards:
+        for failure in card.failures:
+            lines.append(f"- {card.controller} failed in {failure['part']}: "
+                         f"{failure['status']}: {failure['message']}")
+    files.write_text(written[2], "\n".join(lines) + "\n")
+    _figure(rows, kinds, written[3], command)
+    return written
+
+
+def _figure(rows, kinds, path, command=""):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    metrics = [k for k in COLUMNS if k != "controller"]
+    columns = 4
+    lines = math.ceil(len(metrics) / columns)
+    fig, axes = plt.subplots(lines, columns, figsize=(4.2 * columns, 2.9 * lines),
+                             squeeze=False)
+    names = [r["controller"] for r in rows]
+    colors = []
+    for name in names:
+        try:
+            colors.append(resolve_controller(name).color)
+        except ValueError:
+            colors.append("grey")
+    for ax, metric in zip(axes.flat, metrics):
+        values = np.array([np.nan if r.get(metric) is None else r[metric] for r in rows],
+                          dtype=float)
+        bars = ax.bar(range(len(rows)), np.nan_to_num(values, nan=0.0), color=colors,
+                      edgecolor=["black" if kinds[n] == "scored" else "none" for n in names])
+        for bar, value in zip(bars, values):
+            if not np.isfinite(value):
+                ax.annotate("n/a", (bar.get_x() + bar.get_width() / 2, 0), ha="center",
+                            va="bottom", fontsize=7)
+        finite = values[np.isfinite(values) & (values > 0)]
+        if finite.size and finite.max() / finite.min() > 100:
+            ax.set_yscale("log")
+        if metric in GOALS:
+            ax.axhline(GOALS[metric], color="black", ls="--", lw=1)
+            ax.set_title(f"{metric} (dashed: goal)", fontsize=9)
+        else:
+            ax.set_title(metric, fontsize=9)
+        if metric == "failed_runs":  # a count: from 0, whole numbers
+            ax.set_ylim(0, max(1.0, np.nanmax(values) * 1.15))
+            ax.yaxis.get_major_locator().set_params(integer=True)
+        ax.set_ylabel(UNITS.get(metric, "m" if metric.endswith("_m") else ""), fontsize=8)
+        ax.set_xticks(range(len(rows)), names, rotation=45, ha="right", fontsize=7)
+        ax.set_axisbelow(True)  # grid lines behind the bars
+        ax.grid(True, axis="y", which="both", lw=0.3)
+    for ax in list(axes.flat)[len(metrics):]:
+        ax.set_visible(False)
+    references = any(kind == "reference" for kind in kinds.values())
+    fig.suptitle(f"{command or 'Scorecard'}\neach metric per controller" +
+                 (" (outlined: scored now; the others: the shipped reference rows)"
+                  if references else ""), fontsize=10)
+    fig.tight_layout()
+    files.save_figure(fig, path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,399 @@
+"""Sweeps and Monte Carlo studies on Dask distributed (``gsp-drake sweep SPEC.yaml``).
+
+The spec (``sweep_spec``) is read and checked once; its runs are produced lazily and sent to a
+Dask cluster (a local one by default) a few per worker at a time. Each worker builds one
+closed-loop Diagram per (scenario, controller, structural values) and reruns it with a new
+Context for the values a Context holds (mass scale, disturbance magnitudes, controller
+parameters), so its memory stays bounded. The results folder is bound to its study
+(``results_file``): one writer, whole checksummed rows appended as runs finish; the same
+command resumes, another study in the same folder is refused.
+"""
+
+import contextlib
+import csv
+import dataclasses
+import json
+import math
+import os
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from gsp_drake import files
+from gsp_drake.control.registry import check_controller, resolve_controller
+from gsp_drake.errors import one_line
+from gsp_drake.metrics import run_metrics
+from gsp_drake.simulation.closed_loop import build_closed_loop, holds_in_context, simulate
+from gsp_drake.simulation.scenarios import parse_scenario
+from gsp_drake.sweeps.results_file import (
+    ResultsFile,
+    bind_folder,
+    folder_lock,
+    whole_rows,
+)
+from gsp_drake.sweeps.spec import (  # noqa: F401 (the sweep's public names)
+    DEFAULT_MAX_RUNS,
+    Sweep,
+    Task,
+    apply_values,
+    controller_values,
+    load_sweep,
+    spec_path,
+)
+
+METRICS = ("average_tracking_error_m", "convergence_time_steps", "control_effort_N2s",
+           "force_total_variation_N", "peak_tracking_error_final_1s_m",
+           "max_loop_closure_violation_m", "max_fk_position_error_m", "sim_wall_time_s",
+           "simulated_time_s")
+DEFAULT_SCHEDULER_TIMEOUT_S = 10.0
+IN_FLIGHT_PER_WORKER = 4  # tasks queued per worker: the client never holds the whole sweep
+_ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss|ucx)://)?(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+)"
+                      r":(\d{1,5})$")
+
+
+class SchedulerError(RuntimeError):
+    """The Dask scheduler could not be reached (a failure while running: exit 1)."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C or SIGTERM: ``complete`` of ``total`` runs are in its
+    results (each row whole)."""
+
+    def __init__(self, complete, total, results, signal_name):
+        super().__init__(f"{signal_name}: {complete} of {total} runs complete in {results} "
+                         "(each row whole); the same command resumes")
+        self.complete, self.total, self.signal_name = complete, total, signal_name
+
+
+def check_address(address: str) -> str:
+    """A Dask scheduler address (``tcp://HOST:PORT`` or ``HOST:PORT``); ValueError
+    otherwise."""
+    match = _ADDRESS.match(address or "")
+    if not match or not 0 < int(match.group(3)) < 65536:
+        raise ValueError(f"--scheduler {address!r}: not a scheduler address (tcp://HOST:PORT)")
+    return address
+
+
+def worker_count(requested, runs, log=print):
+    """Local workers: ``requested`` (default one per core) capped at the cores this process
+    may use and at the number of runs, with a one-line note when capped."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
+        os.cpu_count() or 1
+    count = requested or cores
+    if count > cores:
+        log(f"note: --workers {count} is more than the {cores} cores here: using {cores}")
+        count = cores
+    if count > runs:
+        if requested:
+            log(f"note: --workers {count} for {runs} runs to go: using {runs}")
+        count = runs
+    return max(1, count)
+
+
+# ----------------------------------------------------------------------------- workers
+_LOOPS = {}  # per worker process: built Diagrams by (scenario, controller, structure)
+
+
+def execute(task, scenario_text):
+    """Runs one task on a worker: the cached Diagram for its structure, a new Context for its
+    values. Returns the results row (a dict)."""
+    base = parse_scenario(scenario_text)
+    row = {"run": task.run, "controller": task.controller, "duration": base.duration,
+           "status": "failed", "message": ""}
+    row.update({k: _cell(v) for k, v in task.values.items()})
+    try:
+        apply_values(base, task.values)  # refuses values that make the scenario invalid
+        structure = {k: v for k, v in task.values.items() if not holds_in_context(k)}
+        key = (scenario_text, task.controller, json.dumps(structure, sort_keys=True))
+        if key not in _LOOPS:
+            _LOOPS[key] = build_closed_loop(apply_values(base, structure), task.controller)
+        loop = _LOOPS[key]
+        parameters = {**task.parameters, **controller_values(task.values)}
+        check_controller(task.controller, parameters)  # no LeafSystem built per run
+        context = loop.apply(loop.default_context(), {
+            **{k: v for k, v in task.values.items() if holds_in_context(k)
+               and not k.startswith("controller.")},
+            **{f"controller.{k}": v for k, v in parameters.items()}})
+        metrics, _ = run_metrics(simulate(loop, context))
+    except Exception as error:  # a failed run is a row, not a lost sweep
+        row["message"] = f"{type(error).__name__}: {one_line(error)}"
+        return row
+    row["status"] = metrics["status"]
+    row["message"] = metrics.get("message", "")
+    for name in METRICS:
+        value = metrics.get(name)
+        if isinstance(value, list):
+            known = [v for v in value if v is not None]
+            value = float(np.mean(known)) if known else None
+        row[name] = "" if value is None else value
+    return row
+
+
+def _cell(value):
+    return json.dumps(value) if isinstance(value, list) else value
+
+
+# ----------------------------------------------------------------------------- client
+def columns(sweep: Sweep) -> list[str]:
+    """results.csv's columns (the checksum follows them)."""
+    return ["run", "controller", "duration", "status", "message", *sweep.keys, *METRICS]
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """What a sweep left: its results file, the study's run count, the runs complete there by
+    status, and how many ran now."""
+
+    results: Path
+    total: int
+    counts: dict[str, int]
+    ran: int
+
+
+def run_sweep(spec, out, workers=None, scheduler=None, log=print, *, new=False,
+              max_runs=DEFAULT_MAX_RUNS, scheduler_timeout=DEFAULT_SCHEDULER_TIMEOUT_S,
+              client=None) -> Path:
+    """Runs (or resumes) a sweep (a spec path or name, or a loaded ``Sweep``) into ``out``;
+    returns the path of results.csv. ``client``: an existing Dask client to use (not
+    closed)."""
+    return sweep_study(spec, out, workers=workers, scheduler=scheduler, log=log, new=new,
+                       max_runs=max_runs, scheduler_timeout=scheduler_timeout,
+                       client=client).results
+
+
+def sweep_study(spec, out, *, workers=None, scheduler=None, log=print, new=False,
+                max_runs=DEFAULT_MAX_RUNS, scheduler_timeout=DEFAULT_SCHEDULER_TIMEOUT_S,
+                client=None) -> SweepResult:
+    """``run_sweep``, returning the ``SweepResult``."""
+    sweep = spec if isinstance(spec, Sweep) else load_sweep(spec, max_runs=max_runs)
+    return run_studies([(sweep, out)], workers=workers, scheduler=scheduler, log=log, new=new,
+                       scheduler_timeout=scheduler_timeout, client=client)[0]
+
+
+def run_studies(jobs, *, workers=None, scheduler=None, log=print, new=False,
+                scheduler_timeout=DEFAULT_SCHEDULER_TIMEOUT_S, client=None,
+                plots=True) -> list[SweepResult]:
+    """Runs (or resumes) several sweeps, ``jobs`` = [(Sweep, folder)], on one Dask cluster,
+    their runs interleaved; a run that two of them share (the same id) runs once and is
+    written to both. Returns a ``SweepResult`` per job."""
+    if scheduler is not None:
+        check_address(scheduler)
+    if not (math.isfinite(scheduler_timeout) and scheduler_timeout > 0):
+        raise ValueError(f"--scheduler-timeout must be positive, got {scheduler_timeout}")
+    with contextlib.ExitStack() as stack:
+        bound = []
+        for sweep, out in jobs:
+            out = files.writable_folder(out)
+            results = ResultsFile(out / "results.csv", columns(sweep))
+            stack.enter_context(folder_lock(out))
+            bind_folder(out, sweep.resolved, sweep.digest, new=new, log=log)
+            dropped = results.load()
+            stack.callback(results.close)
+            if dropped:
+                log(f"dropped {dropped} incomplete or repeated row(s) of {results.path}: "
+                    "they run again")
+            todo = sum(task.run not in results.rows for task in sweep.tasks())
+            log(f"sweep {sweep.spec_path.name}: {sweep.run_count} runs, "
+                f"{sweep.run_count - todo} already in {results.path}, {todo} to run")
+            bound.append((sweep, out, results, todo))
+        todo_count = sum(b[3] for b in bound)
+        if todo_count:
+            _run_todo(bound, todo_count, workers, scheduler, scheduler_timeout, client, log)
+    found = []
+    for sweep, out, results, todo in bound:
+        if plots:
+            write_plots(results.path, sweep, out)
+        counts = {status: 0 for status in ("ok", "diverged", "failed")}
+        for row in results.rows.values():
+            counts[row["status"]] = counts.get(row["status"], 0) + 1
+        found.append(SweepResult(results.path, sweep.run_count, counts, todo))
+    return found
+
+
+def connect(*, workers=None, scheduler=None, timeout=DEFAULT_SCHEDULER_TIMEOUT_S, runs=1,
+            log=print):
+    """(client, cluster): a client of the scheduler at ``scheduler`` (cluster None;
+    SchedulerError if it cannot be reached within ``timeout`` s), else of a new LocalCluster of
+    ``workers`` processes (``worker_count``: capped at the cores and at ``runs``). The caller
+    closes both."""
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return Client(scheduler, timeout=timeout), None
+        except (OSError, TimeoutError) as error:
+            raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler} within "
+                                 f"{timeout:g} s ({one_line(error)})") from None
+    cluster = LocalCluster(n_workers=worker_count(workers, runs, log), threads_per_worker=1,
+                           processes=True, dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def _connect(workers, scheduler, timeout, runs, log):
+    """``connect`` (positional; the older name)."""
+    return connect(workers=workers, scheduler=scheduler, timeout=timeout, runs=runs, log=log)
+
+
+def _pending_tasks(bound):
+    """(task, results files) to run, the jobs' runs interleaved, each id once."""
+    seen = set()
+    streams = [((task, results) for task in sweep.tasks() if task.run not in results.rows)
+               for sweep, _, results, _ in bound]
+    by_id = {}
+    if len(bound) > 1:  # a run shared by two jobs runs once and is written to both
+        for sweep, _, results, _ in bound:
+            for task in sweep.tasks():
+                if task.run not in results.rows:
+                    by_id.setdefault(task.run, []).append((results, task.values))
+            if len(by_id) > 200_000:  # too many to map: each job runs its own
+                by_id = {}
+                break
+    while streams:
+        for stream in list(streams):
+            item = next(stream, None)
+            if item is None:
+                streams.remove(stream)
+                continue
+            task, results = item
+            if task.run in seen:
+                continue
+            seen.add(task.run)
+            yield task, by_id.get(task.run, [(results, task.values)])
+
+
+def _run_todo(bound, todo_count, workers, scheduler, timeout, client, log):
+    from dask.distributed import as_completed
+
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster = _connect(workers, scheduler, timeout, todo_count, log)
+    texts = {id(results): sweep.scenario_text for sweep, _, results, _ in bound}
+    todo = _pending_tasks(bound)
+    in_flight = IN_FLIGHT_PER_WORKER * max(1, len(client.scheduler_info()["workers"]))
+    pending = as_completed()
+    targets = {}
+    bar = tqdm(total=todo_count, desc="sweep", unit="run", file=sys.stderr, disable=None)
+
+    def submit(n):
+        for _, (task, where) in zip(range(n), todo):
+            future = client.submit(execute, task, scenario_text=texts[id(where[0][0])],
+                                   pure=False)
+            targets[future.key] = where
+            pending.add(future)
+
+    try:
+        with bar:
+            submit(in_flight)
+            for future in pending:
+                row = future.result()
+                for results, values in targets.pop(future.key):
+                    results.append({**row, **{k: _cell(v) for k, v in values.items()}})
+                    bar.update()
+                submit(1)
+    except KeyboardInterrupt as stop:
+        name = getattr(stop, "signal_name", "interrupted")
+        complete = sum(len(results.rows) for _, _, results, _ in bound)
+        total = sum(sweep.run_count for sweep, _, _, _ in bound)
+        raise SweepInterrupted(complete, total, bound[0][2].path if len(bound) == 1 else
+                               f"{len(bound)} results files", name) from None
+    finally:
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def read_results(path):
+    """The whole rows of a results.csv (dicts by column, checksum included)."""
+    path = Path(path)
+    with open(path, newline="") as handle:
+        header = next(csv.reader(handle), None)
+    if header is None:
+        return []
+    rows, _ = whole_rows(path, header)
+    return list(rows.values())
+
+
+# ----------------------------------------------------------------------------- plots
+def write_plots(results_path, sweep, out, metric="average_tracking_error_m"):
+    """A metric against one swept key (a line per controller), heatmaps for two-key grids,
+    box plots of the Monte Carlo samples; PNGs in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = {t.run for t in sweep.tasks()} if sweep.run_count <= 20_000 else None
+    rows = [r for r in read_results(results_path) if runs is None or r["run"] in runs]
+    labels = {c: resolve_controller(c).label for c in sweep.controllers}
+    colors = {c: resolve_controller(c).color for c in sweep.controllers}
+    numeric = [k for k in sweep.keys if all(_number(r.get(k)) is not None for r in rows)]
+    random_keys = [k for k in sweep.keys if k not in sweep.grid_keys]
+    grid_keys = [k for k in sweep.grid_keys if k in numeric]
+    written = []
+
+    def value(row):
+        v = _number(row.get(metric)) if row["status"] == "ok" else None
+        return np.nan if v is None else v
+
+    if random_keys:
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        data = [[value(r) for r in rows if r["controller"] == c] for c in sweep.controllers]
+        ax.boxplot([[v for v in d if np.isfinite(v)] or [np.nan] for d in data],
+                   tick_labels=[labels[c] for c in sweep.controllers])
+        ax.set(yscale="log", ylabel=metric, title=f"{metric} over the Monte Carlo samples "
+               f"({', '.join(random_keys)})")
+        files.save_figure(fig, out / "sweep_box.png", dpi=110)
+        plt.close(fig)
+        written.append("sweep_box.png")
+    elif len(grid_keys) == 1:
+        key = grid_keys[0]
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        for c in sweep.controllers:
+            mine = sorted((_number(r[key]), value(r)) for r in rows if r["controller"] == c)
+            ax.plot([m[0] for m in mine], [m[1] for m in mine], "o-",
+                    color=colors[c], label=labels[c])
+        ax.set(xlabel=key, ylabel=metric, yscale="log", title=f"{metric} against {key}")
+        ax.grid(True, which="both", lw=0.3)
+        ax.legend(fontsize=8)
+        files.save_figure(fig, out / "sweep_line.png", dpi=110)
+        plt.close(fig)
+        written.append("sweep_line.png")
+    elif len(grid_keys) >= 2:
+        kx, ky = grid_keys[:2]
+        xs = sorted({_number(r[kx]) for r in rows})
+        ys = sorted({_number(r[ky]) for r in rows})
+        fig, axes = plt.subplots(1, len(sweep.controllers),
+                                 figsize=(3.6 * len(sweep.controllers) + 1, 3.8), squeeze=False)
+        for ax, c in zip(axes[0], sweep.controllers):
+            grid = np.full((len(ys), len(xs)), np.nan)
+            for r in rows:
+                if r["controller"] == c:
+                    grid[ys.index(_number(r[ky])), xs.index(_number(r[kx]))] = value(r)
+            image = ax.imshow(np.log10(grid), origin="lower", aspect="auto", cmap="viridis")
+            ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], rotation=45, fontsize=7)
+            ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
+            ax.set(xlabel=kx, ylabel=ky, title=labels[c])
+            fig.colorbar(image, ax=ax, label=f"log10 {metric}")
+        fig.tight_layout()
+        files.save_figure(fig, out / "sweep_heatmap.png", dpi=110)
+        plt.close(fig)
+        written.append("sweep_heatmap.png")
+    return written
+
+
+def _number(text):
+    """A cell as a number: a vector (JSON text) gives its Euclidean norm."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        try:
+            vector = json.loads(text)
+            value = float(np.linalg.norm(vector)) if isinstance(vector, list) else None
+        except (TypeError, ValueError):
+            return None
+    return value if value is not None and math.isfinite(value) else None
