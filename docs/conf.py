@@ -92,8 +92,9 @@ napoleon_attr_annotations = True
 
 # What the API check of docs/_ext/pydrake_system.py holds to its standard (a docstring with a
 # summary, Args/Returns, type hints): every name exported by gsp_drake/__init__.py and the
-# subpackages' __init__ (their __all__). The study and hardware packages export nothing: their
-# modules are in the reference (every documented name), not under this check.
+# subpackages' __init__ (their __all__). The feature packages (station, stack, hardware,
+# calibration, cueing, sweeps, scoring, paper) are in the reference module by module (every
+# documented name), not under this check.
 PUBLIC_PACKAGES = ("gsp_drake", "gsp_drake.kinematics", "gsp_drake.model", "gsp_drake.control",
                    "gsp_drake.simulation")
 gsp_public_api = {name: list(importlib.import_module(name).__all__) for name in PUBLIC_PACKAGES}
@@ -168,13 +169,22 @@ API = DOCS / "api"
 LAYERS = (
     ("Bottom layer: geometry and helpers", ("gsp_drake.geometry", "gsp_drake.jacobian",
                                             "gsp_drake.resources", "gsp_drake.files",
-                                            "gsp_drake.errors", "gsp_drake.lcmtypes")),
+                                            "gsp_drake.errors", "gsp_drake.checks",
+                                            "gsp_drake.plotting", "gsp_drake.small_matrices",
+                                            "gsp_drake.lcmtypes")),
     ("Kinematics", ("gsp_drake.kinematics",)),
     ("Model", ("gsp_drake.model",)),
     ("Control", ("gsp_drake.control",)),
-    ("Simulation", ("gsp_drake.simulation",)),
-    ("Studies", ("gsp_drake.study",)),
+    ("The station", ("gsp_drake.station",)),
+    ("The controller stack", ("gsp_drake.stack",)),
+    ("Simulation: the scenario and the closed loop", ("gsp_drake.simulation",)),
+    ("A run's metrics", ("gsp_drake.metrics",)),
     ("Sim-to-real over LCM", ("gsp_drake.hardware",)),
+    ("Calibration", ("gsp_drake.calibration",)),
+    ("Motion cueing", ("gsp_drake.cueing",)),
+    ("Sweeps", ("gsp_drake.sweeps",)),
+    ("Scoring and tuning", ("gsp_drake.scoring",)),
+    ("The paper's study", ("gsp_drake.paper",)),
     ("The command line", ("gsp_drake.cli",)),
 )
 

@@ -1,8 +1,10 @@
 """gsp-drake: a Gough-Stewart platform in Drake, with SVR-initialised forward kinematics and
 finite-time sliding-mode control (after Jing & Yu, Electronics 2025, 14, 2872).
 
-Layers, each importing only from those before it: ``resources``/``geometry`` ->
-``kinematics`` -> ``model`` -> ``control`` -> ``simulation`` -> ``study`` -> ``cli``.
+Layers, each importing only from those before it (``tests/test_layers.py``): the bottom
+helpers -> ``geometry`` -> ``kinematics`` -> ``model`` -> ``control`` -> ``station`` |
+``stack`` -> ``simulation`` -> ``metrics`` -> ``hardware`` -> ``calibration`` -> ``cueing``
+-> ``sweeps`` -> ``scoring`` -> ``paper`` -> ``cli``.
 
 The names below are imported when first used (PEP 562), so that ``import gsp_drake`` (and
 ``gsp-drake --help``) does not load Drake; ``from gsp_drake import LegController`` works as
@@ -11,8 +13,20 @@ written).
 """
 
 import importlib
+from typing import TYPE_CHECKING, Any
 
 from gsp_drake.resources import package_version
+
+if TYPE_CHECKING:  # the type checker sees the names; at run time __getattr__ imports them
+    from gsp_drake.control.base import LegController as LegController
+    from gsp_drake.control.registry import register_controller as register_controller
+    from gsp_drake.geometry import GspGeometry as GspGeometry
+    from gsp_drake.kinematics.forward import ForwardKinematics as ForwardKinematics
+    from gsp_drake.kinematics.poses import inverse_kinematics as inverse_kinematics
+    from gsp_drake.model.plant import add_gsp as add_gsp
+    from gsp_drake.simulation.closed_loop import build_closed_loop as build_closed_loop
+    from gsp_drake.simulation.closed_loop import simulate as simulate
+    from gsp_drake.simulation.scenarios import load_scenario as load_scenario
 
 # Each public name and the module that defines it.
 _EXPORTS = {
@@ -31,7 +45,7 @@ __all__ = sorted(_EXPORTS)
 __version__ = package_version()
 
 
-def __getattr__(name: str) -> object:
+def __getattr__(name: str) -> Any:
     """The public name ``name``, imported from its module on first use."""
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
@@ -41,4 +55,5 @@ def __getattr__(name: str) -> object:
 
 
 def __dir__() -> list[str]:
+    """The module's names with the lazily imported public ones."""
     return sorted([*globals(), *__all__])

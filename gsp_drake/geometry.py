@@ -4,9 +4,11 @@
 import dataclasses
 import hashlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
+from numpy.typing import ArrayLike, NDArray
 from pydrake.common.yaml import yaml_load_typed
 
 from gsp_drake import files
@@ -49,7 +51,7 @@ _OPTIONAL_LIMITS = (
 )
 
 
-def _geometry_file_schema():
+def _geometry_file_schema() -> type:
     """The YAML schema of a geometry file: GspGeometry's fields, each optional (None: the
     Table 1 value)."""
     return dataclasses.make_dataclass("GeometryFile", [
@@ -57,7 +59,7 @@ def _geometry_file_schema():
         for f in dataclasses.fields(GspGeometry)])
 
 
-def _read_geometry_file(path):
+def _read_geometry_file(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     _, text = files.read_yaml(path, "geometry file")  # aliases refused before drake's loader
     try:
@@ -67,7 +69,7 @@ def _read_geometry_file(path):
     return {k: v for k, v in dataclasses.asdict(loaded).items() if v is not None}
 
 
-def min_leg_distances(base_points, platform_joints):
+def min_leg_distances(base_points: ArrayLike, platform_joints: ArrayLike) -> NDArray[np.float64]:
     """The smallest distance between any two legs' axes (segments A_i B_i), (N,): base joints
     A (6, 3) and platform joints B (N, 6, 3), both in the base frame."""
     b = np.asarray(platform_joints, float).reshape(-1, 6, 3)
@@ -79,7 +81,9 @@ def min_leg_distances(base_points, platform_joints):
     return best
 
 
-def _segment_pair_distances(p1, q1, p2, q2):
+def _segment_pair_distances(p1: NDArray[np.float64], q1: NDArray[np.float64],
+                            p2: NDArray[np.float64], q2: NDArray[np.float64]
+                            ) -> NDArray[np.float64]:
     """Distance between segments p1q1 and p2q2, batched (clamped closest points)."""
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
     a, e = np.einsum("ni,ni->n", d1, d1), np.einsum("ni,ni->n", d2, d2)
@@ -94,16 +98,16 @@ def _segment_pair_distances(p1, q1, p2, q2):
     return np.linalg.norm(gap, axis=1)
 
 
-_TABLE1_CACHE = {}
+_TABLE1_CACHE: dict[str, Any] = {}
 
 
-def _table1():
+def _table1() -> dict[str, Any]:
     if not _TABLE1_CACHE:
         _TABLE1_CACHE.update(_read_geometry_file(model_file(TABLE1_YAML)))
     return _TABLE1_CACHE
 
 
-def _table1_field(name):
+def _table1_field(name: str) -> Any:
     """A field whose default is the Table 1 value (models/gsp_table1.yaml)."""
     return dataclasses.field(default_factory=lambda: _table1()[name])
 
@@ -161,7 +165,7 @@ class GspGeometry:
     # identifies it). Applied by FK to the readings it is given; zero by default.
     leg_reading_offsets: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(6))
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, shape in _ARRAY_SHAPES.items():
             value = getattr(self, name)
             try:
@@ -185,7 +189,7 @@ class GspGeometry:
             object.__setattr__(self, name, value)
         self._validate()
 
-    def _check_limits(self):
+    def _check_limits(self) -> None:
         for name in _OPTIONAL_LIMITS:
             value = getattr(self, name)
             if value is None:
@@ -199,7 +203,7 @@ class GspGeometry:
                 raise ValueError(f"GspGeometry.{name} must be positive and finite, got {value}")
             object.__setattr__(self, name, value)
 
-    def _validate(self):
+    def _validate(self) -> None:
         self._check_limits()
         if np.any(self.platform_inertia <= 0):
             raise ValueError(f"platform_inertia must be positive, got {self.platform_inertia}")
@@ -310,13 +314,13 @@ class GspGeometry:
         """The six leg lengths at the home pose (m)."""
         return np.linalg.norm(self.home_position + self.platform_points - self.base_points, axis=1)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Every field in plain form, for YAML/JSON and for storing beside a model.
 
         Returns:
             Field name -> value (arrays as nested lists).
         """
-        out = {}
+        out: dict[str, Any] = {}
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             out[field.name] = value.tolist() if isinstance(value, np.ndarray) else value
@@ -341,10 +345,10 @@ class GspGeometry:
         """
         return hashlib.sha256(np.round(self.arrays(), 12).tobytes()).hexdigest()[:16]
 
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         if not isinstance(other, GspGeometry):
             return NotImplemented
         return np.array_equal(self.arrays(), other.arrays(), equal_nan=True)
 
-    def __hash__(self):
+    def __hash__(self) -> int:
         return hash(self.fingerprint())

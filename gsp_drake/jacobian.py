@@ -12,10 +12,13 @@ import math
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike, NDArray
 
 
 @njit(cache=True, error_model="numpy")
-def leg_jacobian_rows(position, arms, base, J, lengths):
+def leg_jacobian_rows(position: NDArray[np.float64], arms: NDArray[np.float64],
+                      base: NDArray[np.float64], J: NDArray[np.float64],
+                      lengths: NDArray[np.float64]) -> None:
     """One pose: writes the leg Jacobian into J[:, :6] (J (6, >= 6)) and the leg lengths |l_i|
     into lengths (6,), from the platform origin p (3,), the arms ρ (6, 3) and the base joints
     a (6, 3). A zero-length leg gives non-finite rows (the caller checks ``lengths``)."""
@@ -36,12 +39,15 @@ def leg_jacobian_rows(position, arms, base, J, lengths):
 
 
 @njit(cache=True, error_model="numpy")
-def _leg_jacobians_into(positions, arms, base, J, lengths):
+def _leg_jacobians_into(positions: NDArray[np.float64], arms: NDArray[np.float64],
+                        base: NDArray[np.float64], J: NDArray[np.float64],
+                        lengths: NDArray[np.float64]) -> None:
     for n in range(positions.shape[0]):
         leg_jacobian_rows(positions[n], arms[n], base, J[n], lengths[n])
 
 
-def leg_jacobians(positions, arms, base) -> tuple[np.ndarray, np.ndarray]:
+def leg_jacobians(positions: ArrayLike, arms: ArrayLike,
+                  base: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Batched ``leg_jacobian_rows``: platform origins (..., 3) and arms (..., 6, 3) of the
     same batch shape, base joints (6, 3) -> (J (..., 6, 6), leg lengths (..., 6))."""
     positions = np.asarray(positions, dtype=float)

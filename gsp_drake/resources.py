@@ -19,20 +19,20 @@ def package_version() -> str:
         return "0+unknown"
 
 
-def model_file(name):
+def model_file(name: str) -> Path:
     """A file of ``models/`` (e.g. "gsp_table1.yaml", "initializers/default_svr.npz") as a
     filesystem path. Wheels install as plain files, so the path stays valid after the call."""
     with as_file(files(MODELS_PACKAGE).joinpath(name)) as path:
         return Path(path)
 
 
-def scenario_dir():
+def scenario_dir() -> Path:
     """The folder of the shipped scenario YAML files."""
     with as_file(files(SCENARIOS_PACKAGE).joinpath("scenarios")) as path:
         return Path(path)
 
 
-def sweep_spec_dir():
+def sweep_spec_dir() -> Path:
     """The folder of the shipped sweep specs (the README's studies)."""
     with as_file(files("gsp_drake.sweeps").joinpath("specs")) as path:
         return Path(path)

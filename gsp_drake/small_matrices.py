@@ -7,10 +7,11 @@ leg-space model's and the FK estimator's condition number (``lm_kernels``) both 
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 
 @njit(cache=True)
-def invert_into(A, out):
+def invert_into(A: NDArray[np.float64], out: NDArray[np.float64]) -> bool:
     """out = A⁻¹ for A (n, n): Gaussian elimination with partial pivoting on [A | I], then
     back substitution. False (out left undefined) where A is singular to working precision:
     a pivot at most 1e-14 of A's Frobenius norm."""
@@ -50,7 +51,8 @@ def invert_into(A, out):
 
 
 @njit(cache=True)
-def matrix_vector_into(A, x, out):
+def matrix_vector_into(A: NDArray[np.float64], x: NDArray[np.float64],
+                       out: NDArray[np.float64]) -> None:
     """out = A x for A (m, n)."""
     for i in range(A.shape[0]):
         acc = 0.0
@@ -60,6 +62,6 @@ def matrix_vector_into(A, x, out):
 
 
 @njit(cache=True)
-def dot3(a, b):
+def dot3(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     """a · b of 3-vectors."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]

@@ -24,6 +24,7 @@ import numpy as np
 from gsp_drake import GspGeometry
 from gsp_drake.calibration import model as calibration
 from gsp_drake.calibration import report
+from gsp_drake.cli import main as gsp_drake_main
 
 GOAL_S = 1.0
 
@@ -76,12 +77,10 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "meas.csv"
         report.write_measurements(path, measured)
-        command = argparse.ArgumentParser()
-        report.add_calibrate_parser(command.add_subparsers(dest="command"), float, int)
-        parsed = command.parse_args(["calibrate", str(path), "--out", folder, "--pose-std",
-                                     "1e-5", "--reading-std", "1e-6"])
+        argv = ["calibrate", str(path), "--out", folder, "--pose-std", "1e-5",
+                "--reading-std", "1e-6"]
         with contextlib.redirect_stdout(io.StringIO()):  # the command's summary lines
-            command_times = _times(lambda: parsed.run(parsed), max(3, args.repeats // 5))
+            command_times = _times(lambda: gsp_drake_main(argv), max(3, args.repeats // 5))
     _row("command in-process: CSV, study, yaml, report.md, png", command_times)
     _row("plan 30 poses of 3000 candidates (once)", [plan_s])
     median = statistics.median(fit_times)

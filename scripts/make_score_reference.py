@@ -3,7 +3,9 @@
 
     python scripts/make_score_reference.py [--workers 2] [--out results/score_reference]
 
-The runs are kept under ``--out`` (so a second call resumes); the CSV is rewritten.
+The runs are kept under ``--out`` (so a second call resumes); the CSV is rewritten, its
+columns the scorecard metrics' table (``gsp_drake.metrics.METRICS``), then read back and
+checked against it.
 """
 
 import argparse
@@ -15,7 +17,7 @@ from gsp_drake.paper.names import PAPER_CONTROLLERS
 from gsp_drake.scoring import battery, scorecard
 
 
-def main():
+def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--out", default="results/score_reference")
@@ -23,7 +25,8 @@ def main():
     start = time.perf_counter()
     cards = battery.run_battery(list(PAPER_CONTROLLERS), Path(args.out), workers=args.workers)
     scorecard.REFERENCE.parent.mkdir(parents=True, exist_ok=True)
-    files.write_text(scorecard.REFERENCE, scorecard._csv([card.row for card in cards]))
+    files.write_text(scorecard.REFERENCE, scorecard.csv_text([card.row for card in cards]))
+    scorecard.read_reference()  # its columns and values checked against the table
     for card in cards:
         print(card.controller, card.row, card.failures or "")
     print(f"wrote {scorecard.REFERENCE} in {time.perf_counter() - start:.1f} s")

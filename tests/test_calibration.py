@@ -4,16 +4,17 @@ gauge (what poses without rotation cannot identify, named), the noise model agai
 of repeated fits, planned poses against random ones, FK with leg reading offsets, and the
 command's files and refusals."""
 
-import argparse
 import dataclasses
 
 import numpy as np
 import pytest
 import yaml
 
-from gsp_drake import GspGeometry, cli
+from gsp_drake import GspGeometry
 from gsp_drake.calibration import model as calibration
 from gsp_drake.calibration import report
+from gsp_drake.cli import build_parser, main
+from gsp_drake.errors import InputError
 from gsp_drake.kinematics import ForwardKinematics
 from gsp_drake.kinematics.poses import dual_quaternion, inverse_kinematics, rpy_quaternion
 from gsp_drake.kinematics.rotations import quaternion_from_rotation_vector, quaternion_multiply
@@ -38,14 +39,6 @@ def noise(geometry):
     return calibration.NoiseModel(
         TRACKER_STD, calibration.NoiseModel.default_orientation_std(TRACKER_STD, geometry),
         READING_STD)
-
-
-def _parser():
-    parser = cli._Parser(prog="gsp-drake")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=cli._Parser)
-    report.add_calibrate_parser(sub, cli._positive_float, cli._positive_int,
-                                refusals=cli.refusals)
-    return parser
 
 
 def test_identification_jacobian_matches_finite_differences(truth, plan):
@@ -216,7 +209,6 @@ def test_command_plan_simulate_calibrate(tmp_path, geometry, truth):
     truth_file = tmp_path / "truth.yaml"
     truth_file.write_text(yaml.safe_dump(truth.to_dict()))
     poses, measured, out = tmp_path / "poses.csv", tmp_path / "meas.csv", tmp_path / "out"
-    parser = _parser()
     for argv in (["calibrate", "plan", "--poses", "12", "--out", str(poses), "--candidates",
                   "400"],
                  ["calibrate", "simulate", "--truth", str(truth_file), "--poses", str(poses),
@@ -224,8 +216,7 @@ def test_command_plan_simulate_calibrate(tmp_path, geometry, truth):
                   "--seed", "2"],
                  ["calibrate", str(measured), "--out", str(out), "--pose-std", "1e-5",
                   "--reading-std", "1e-6"]):
-        args = parser.parse_args(argv)
-        args.run(args)
+        assert main(argv) == 0
     assert poses.read_text().splitlines()[0] == ",".join(report.POSE_COLUMNS)
     assert measured.read_text().splitlines()[0] == ",".join(report.MEASUREMENT_COLUMNS)
     calibrated = GspGeometry.from_yaml(out / "calibrated.yaml")
@@ -239,7 +230,7 @@ def test_command_plan_simulate_calibrate(tmp_path, geometry, truth):
 
 
 def test_parser_takes_a_file_or_a_sub_command():
-    parser = _parser()
+    parser = build_parser()
     args = parser.parse_args(["calibrate", "m.csv", "--out", "d", "--holdout", "0.3"])
     assert (args.calibrate_command, args.measurements, args.holdout) == ("fit", "m.csv", 0.3)
     args = parser.parse_args(["calibrate", "plan", "--poses", "30", "--out", "p.csv"])
@@ -295,22 +286,27 @@ def test_bad_measurement_files_are_refused_by_name(tmp_path, geometry, truth, ca
     elif case == "millimetres":
         rows[:, 8:] = rows[:, 8:] * 1000
     path = _write(tmp_path / "m.csv", header, rows)
-    args = _parser().parse_args(["calibrate", str(path), "--out", str(tmp_path / "out")])
-    with pytest.raises(cli.RefusedError, match=message):
-        args.run(args)
+    with pytest.raises(InputError, match=message):
+        report.calibrate_measurements(path, out=tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
 
-def test_refusals_without_the_cli_print_one_line(tmp_path, capsys):
-    parser = argparse.ArgumentParser(prog="gsp-drake")
-    report.add_calibrate_parser(parser.add_subparsers(dest="command"), float, int)
-    args = parser.parse_args(["calibrate", str(tmp_path / "none.csv"), "--out",
-                              str(tmp_path)])
-    with pytest.raises(SystemExit) as stop:
-        args.run(args)
-    assert stop.value.code == 2
-    assert capsys.readouterr().err.startswith("gsp-drake: error: cannot read the "
-                                              "measurement file")
+def test_the_command_refuses_in_one_line_naming_the_flag(tmp_path, capsys):
+    assert main(["calibrate", str(tmp_path / "none.csv"), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gsp-drake: error: cannot read the measurement file")
+    assert len(err.splitlines()) == 1
+    # The library names its parameter, the command line the flag that sets it.
+    one = _write(tmp_path / "one.csv", report.MEASUREMENT_COLUMNS,
+                 [[0, 0, 0, 1.2, 1, 0, 0, 0, 1.3, 1.3, 1.3, 1.3, 1.3, 1.3]])
+    with pytest.raises(InputError, match="^`orientation_std` alone leaves"):
+        report.calibrate_measurements(one, out=tmp_path / "out", orientation_std=1e-4)
+    assert main(["calibrate", str(one), "--out", str(tmp_path / "out"),
+                 "--orientation-std", "1e-4"]) == 2
+    assert capsys.readouterr().err == ("gsp-drake: error: --orientation-std alone leaves some "
+                                       "residual combination without noise: give --pose-std "
+                                       "or --reading-std as well\n")
+    assert not (tmp_path / "out").exists()
 
 
 def test_simulate_refuses_poses_beyond_the_stroke(tmp_path, geometry):
@@ -319,19 +315,22 @@ def test_simulate_refuses_poses_beyond_the_stroke(tmp_path, geometry):
                        np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)))
     truth = tmp_path / "t.yaml"
     truth.write_text(yaml.safe_dump(geometry.to_dict()))
-    args = _parser().parse_args(["calibrate", "simulate", "--truth", str(truth), "--poses",
-                                 str(poses), "--out", str(tmp_path / "m.csv")])
-    with pytest.raises(cli.RefusedError, match="pose 2 needs leg 1 at .* outside the "
-                                               "platform's stroke"):
-        args.run(args)
+    with pytest.raises(InputError, match="^`poses` .*pose 2 needs leg 1 at .* outside the "
+                                         "platform's stroke"):
+        report.write_simulated_measurements(tmp_path / "m.csv", truth=truth, poses=poses)
+    assert not (tmp_path / "m.csv").exists()
 
 
-def test_plan_refuses_a_box_without_reachable_poses(tmp_path):
-    args = _parser().parse_args(["calibrate", "plan", "--poses", "10", "--out",
-                                 str(tmp_path / "p.csv"), "--translation", "3"])
-    with pytest.raises(cli.RefusedError, match="--translation 3 .* too few admissible poses"):
-        args.run(args)
-    args = _parser().parse_args(["calibrate", "plan", "--poses", "501", "--out",
-                                 str(tmp_path / "p.csv")])
-    with pytest.raises(cli.RefusedError, match="at most 500 poses"):
-        args.run(args)
+def test_plan_refuses_a_box_without_reachable_poses(tmp_path, capsys):
+    with pytest.raises(InputError, match="^`translation` 3 / `rotation_deg` 25: .* too few "
+                                         "admissible poses"):
+        report.write_pose_plan(tmp_path / "p.csv", poses=10, translation=3.0)
+    assert main(["calibrate", "plan", "--poses", "10", "--out", str(tmp_path / "p.csv"),
+                 "--translation", "3"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gsp-drake: error: --translation 3 / --rotation-deg 25: ")
+    assert "too few admissible poses" in err and len(err.splitlines()) == 1
+    assert main(["calibrate", "plan", "--poses", "501", "--out",
+                 str(tmp_path / "p.csv")]) == 2
+    assert "--poses 501 / --candidates 3000: at most 500 poses" in capsys.readouterr().err
+    assert not (tmp_path / "p.csv").exists()

@@ -1,5 +1,7 @@
 """Electric leg drives on known answers: a slider MultibodyPlant (one actuated prismatic joint,
-SAP at 1 ms) for the closed forms, the real platform for "ideal changes nothing"."""
+SAP at 1 ms) for the closed forms, the real platform for "ideal changes nothing"; the drive
+kinds as a typed union (``drives: {kind: ...}`` resolves to one dataclass per kind, whose
+methods the station, its Context, the hold and the metrics call)."""
 
 import dataclasses
 import math
@@ -14,7 +16,6 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain
 
 from gsp_drake.errors import DivergenceError
-from gsp_drake.metrics import current_limit_events
 from gsp_drake.model.plant import add_gsp
 from gsp_drake.station.drives.config import (
     DEFAULT_DRIVE_PRESET,
@@ -26,12 +27,13 @@ from gsp_drake.station.drives.config import (
     resolve_drives,
 )
 from gsp_drake.station.drives.electric import (
-    add_drives,
+    ElectricDrive,
     add_leg_drives,
-    apply_drive_parameters,
     apply_leg_drive_parameters,
+    current_limit_events,
     set_leg_drive_defaults,
 )
+from gsp_drake.station.drives.ideal import IdealDrive
 
 H = 1e-3
 G = 9.81
@@ -39,7 +41,7 @@ G = 9.81
 
 def _params(**changes):
     """The shipped preset with ``changes``."""
-    return dataclasses.replace(resolve_drives(DriveConfig(kind="electric")), **changes)
+    return dataclasses.replace(resolve_drives(DriveConfig(kind="electric")).params, **changes)
 
 
 def _slider_plant(builder, mass, vertical=False):
@@ -321,13 +323,15 @@ def test_bad_drive_configs_are_refused_by_name(changes, field, why):
         resolve_drives(config)
 
 
-def test_ideal_is_none_and_numbers_override_the_preset():
-    assert resolve_drives(DriveConfig()) is None
-    assert resolve_drives(DriveConfig(kind="ideal")) is None
-    default = resolve_drives(DriveConfig(kind="electric"))
-    assert default == resolve_drives(DriveConfig(kind="electric", preset=DEFAULT_DRIVE_PRESET))
+def test_each_kind_is_its_own_dataclass_and_numbers_override_the_preset():
+    assert resolve_drives(DriveConfig()) == IdealDrive() == DriveConfig(kind="ideal").resolve()
+    electric = resolve_drives(DriveConfig(kind="electric"))
+    assert isinstance(electric, ElectricDrive)
+    default = electric.params
+    assert electric == resolve_drives(DriveConfig(kind="electric",
+                                                  preset=DEFAULT_DRIVE_PRESET))
     changed = resolve_drives(DriveConfig(kind="electric", coulomb_friction=0.0,
-                                         current_limit=2.0))
+                                         current_limit=2.0)).params
     assert changed.coulomb_friction == 0.0 and changed.current_limit == 2.0
     assert dataclasses.replace(changed, coulomb_friction=default.coulomb_friction,
                                current_limit=default.current_limit) == default
@@ -339,7 +343,7 @@ def test_a_drives_mapping_reads_as_a_scenario_field_would():
     # What `drives:` of a scenario holds, through drake's typed loader.
     config = yaml_load_typed(schema=DriveConfig, data="kind: electric\ncoulomb_friction: 5\n")
     assert config == DriveConfig(kind="electric", coulomb_friction=5.0)
-    assert resolve_drives(config).coulomb_friction == 5.0
+    assert resolve_drives(config).params.coulomb_friction == 5.0
     assert yaml_load_typed(schema=DriveConfig, data="{}") == DriveConfig()
     named = yaml_load_typed(schema=DriveConfig,
                             data=f"{{kind: electric, preset: {DEFAULT_DRIVE_PRESET}}}")
@@ -356,7 +360,7 @@ def test_presets_are_read_and_every_number_is_cited():
             source = sources[entry["source"]]
             assert source["url"].startswith("https://") and source["title"], field
             assert entry["unit"] and entry["note"], field
-        p = resolve_drives(DriveConfig(kind="electric", preset=name))
+        p = resolve_drives(DriveConfig(kind="electric", preset=name)).params
         for field in DRIVE_NUMBERS:
             assert getattr(p, field) == float(data["parameters"][field]["value"])
         # The datasheet's peak load is what the numbers give (Kt I_max 2π η / lead).
@@ -371,8 +375,8 @@ def test_presets_are_read_and_every_number_is_cited():
 
 def _platform_run(mode, duration=0.2):
     """The platform holding its static-equilibrium forces from home for ``duration`` s:
-    ``mode`` "today" (no drive code at all), "ideal" (add_drives and apply_drive_parameters
-    with None), "restored" (electric parameters set in the Context, then ideal again).
+    ``mode`` "today" (no drive code at all), "ideal" (``IdealDrive``'s add and apply),
+    "restored" (an electric drive's plant part set in the Context, then the ideal drive's).
     Returns the plant state log."""
     builder = DiagramBuilder()
     gsp = add_gsp(builder)
@@ -380,18 +384,22 @@ def _platform_run(mode, duration=0.2):
     probe = gsp.plant.CreateDefaultContext()
     forces = gsp.static_equilibrium_forces(probe)
     source = builder.AddSystem(ConstantVectorSource(forces))
+    command = gsp.plant.get_actuation_input_port()
     if mode != "today":
-        assert add_drives(builder, gsp, None, time_step=H) is None
-    builder.Connect(source.get_output_port(), gsp.plant.get_actuation_input_port())
+        legs = IdealDrive().add(builder, gsp, time_step=H)
+        assert legs.applied_leg_forces_output is None  # the forces go in as they come
+        command = legs.leg_force_command_input
+    builder.Connect(source.get_output_port(), command)
     logger = LogVectorOutput(gsp.plant.get_state_output_port(), builder, publish_period=H)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = gsp.plant.GetMyMutableContextFromRoot(context)
     if mode == "restored":
-        apply_drive_parameters(gsp, plant_context, _params())
-        assert gsp.plant.CalcMassMatrix(plant_context)[0, 0] > 0  # changed, then:
+        before = gsp.plant.CalcMassMatrix(plant_context)
+        ElectricDrive(_params()).apply(gsp, plant_context)
+        assert not np.array_equal(gsp.plant.CalcMassMatrix(plant_context), before)  # then:
     if mode != "today":
-        apply_drive_parameters(gsp, plant_context, None)
+        IdealDrive().apply(gsp, plant_context)
     Simulator(diagram, context).AdvanceTo(duration)
     return logger.FindLog(context).data().copy()
 
@@ -408,7 +416,7 @@ def test_electric_drives_on_the_platform():
     gsp.set_default_pose(gsp.geometry.home_position, gsp.geometry.home_quaternion)
     p = _params()
     forces = gsp.static_equilibrium_forces(gsp.plant.CreateDefaultContext())
-    drives = add_drives(builder, gsp, p, time_step=H)
+    drives = ElectricDrive(p).add(builder, gsp, time_step=H)
     source = builder.AddSystem(ConstantVectorSource(forces))
     builder.Connect(source.get_output_port(), drives.leg_force_command_input)
     logger = LogVectorOutput(drives.applied_leg_forces_output, builder, publish_period=H)
@@ -416,7 +424,7 @@ def test_electric_drives_on_the_platform():
     context = diagram.CreateDefaultContext()
     plant_context = gsp.plant.GetMyMutableContextFromRoot(context)
     before = gsp.plant.CalcMassMatrix(plant_context)
-    apply_drive_parameters(gsp, plant_context, p)
+    ElectricDrive(p).apply(gsp, plant_context)
     after = gsp.plant.CalcMassMatrix(plant_context)
     legs = gsp.prismatic_velocity_indices()
     # The reflected inertia sits on each prismatic coordinate's diagonal, nothing else moves.
@@ -437,3 +445,91 @@ def test_electric_drives_on_the_platform():
     np.testing.assert_allclose(q, -forces / k, rtol=1e-3)
     assert np.all(np.abs(q) < drives.drive.presliding)
     np.testing.assert_allclose(drives.drive.anchors(context), 0.0, atol=1e-15)
+
+
+def test_each_kind_gives_the_hold_its_inertia_and_the_run_its_events():
+    inertia = np.diag(np.arange(1.0, 7.0))
+    assert IdealDrive().hold_inertia(inertia) is inertia
+    electric = ElectricDrive(_params())
+    np.testing.assert_array_equal(electric.hold_inertia(inertia), inertia + np.diag(
+        np.full(6, electric.params.reflected_inertia_kg)))
+    time = np.arange(4) * H
+    status = np.zeros((4, 12))
+    status[2:, 6 + 3] = 1.0  # leg 4's current clipped from step 2 on
+    forces = np.full((4, 6), 2.0 * electric.params.max_force)
+    signals = {"time": time, "status": status, "leg_forces": forces}
+    assert IdealDrive().events(signals) == {}
+    (event,) = electric.events(signals)["current_limited"]
+    assert event["leg"] == 4 and event["first_time_s"] == pytest.approx(2 * H)
+    assert event["worst_commanded_A"] == pytest.approx(2 * electric.params.current_limit)
+    assert IdealDrive.logged_ports == () and "drive_currents" in ElectricDrive.logged_ports
+
+
+@dataclasses.dataclass(frozen=True)
+class _HalfDrive:
+    """A toy kind of drive, added as a new kind would be (one class, one DRIVE_KINDS entry):
+    legs that deliver half the commanded force, with its own hold inertia and events."""
+
+    kind = "half"
+    config_fields = ("coulomb_friction",)  # reuses a field: DriveConfig is not changed here
+    logged_ports = ("drive_currents",)
+
+    @classmethod
+    def check_config(cls, config):
+        if config.coulomb_friction is not None and config.coulomb_friction < 0:
+            raise ValueError("drives.coulomb_friction: must be >= 0")
+
+    @classmethod
+    def from_config(cls, config):
+        return cls()
+
+    def add(self, builder, gsp, *, time_step):
+        from pydrake.systems.primitives import Gain
+
+        from gsp_drake.station.drives.ideal import ForceSources
+
+        half = builder.AddNamedSystem("half_drive", Gain(0.5, 6))
+        builder.Connect(half.get_output_port(), gsp.plant.get_actuation_input_port())
+        zeros = builder.AddNamedSystem("half_currents", ConstantVectorSource(np.full(6, 7.0)))
+        return ForceSources(leg_force_command_input=half.get_input_port(),
+                            drive_currents_output=zeros.get_output_port(),
+                            current_limited_output=zeros.get_output_port(),
+                            applied_leg_forces_output=half.get_output_port())
+
+    def apply(self, gsp, plant_context):
+        for joint in gsp.prismatic:
+            joint.SetDamping(plant_context, 3.0)
+
+    def hold_inertia(self, inertia):
+        return inertia + np.eye(6)
+
+    def events(self, signals):
+        return {"half": [{"steps": len(signals["time"])}]}
+
+
+def test_a_new_kind_of_drive_needs_its_class_and_its_entry_only(monkeypatch):
+    # Nothing in the station, its Context, its loggers, the hold or the metrics names a kind:
+    # a kind they do not know is built, applied, logged, held and reported through its own
+    # methods.
+    from gsp_drake.hardware.station_program import hold_inertia
+    from gsp_drake.metrics import run_metrics
+    from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
+    from gsp_drake.station.drives import config as drive_config
+
+    monkeypatch.setitem(drive_config.DRIVE_KINDS, "half", _HalfDrive)
+    with pytest.raises(ValueError, match="drives.preset = x: only kind 'electric' takes a "
+                                         r"preset \(kind is 'half'\)"):
+        DriveConfig(kind="half", preset="x").validate()
+    scenario = load_scenario("vertical_lift", overlay="{duration: 0.05, drives: {kind: half}}")
+    loop = build_closed_loop(scenario, "pd")
+    assert loop.station.drive == _HalfDrive() and not loop.station.commanded_is_applied
+    context = loop.default_context()
+    plant_context = loop.gsp.plant.GetMyContextFromRoot(context)
+    assert all(joint.GetDamping(plant_context) == 3.0 for joint in loop.gsp.prismatic)
+    metrics, signals = run_metrics(simulate(loop, context))
+    assert metrics["status"] == "ok" and metrics["events"]["half"] == [{"steps": 51}]
+    np.testing.assert_array_equal(signals["applied_leg_forces"], 0.5 * signals["leg_forces"])
+    np.testing.assert_array_equal(signals["drive_currents"], 7.0)
+    geometry = loop.station.geometry
+    np.testing.assert_allclose(hold_inertia(geometry, _HalfDrive()),
+                               hold_inertia(geometry, IdealDrive()) + np.eye(6), atol=1e-12)

@@ -1,10 +1,16 @@
-"""Faults as scenario fields, on Simulator outputs."""
+"""Faults as scenario fields, on Simulator outputs; each kind of fault a dataclass owning its
+checks and its part of the station."""
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
+from gsp_drake.station import faults_config as fault_kinds
+from gsp_drake.station.faults import ActuationFault, SensorFault
+from gsp_drake.station.faults_config import FaultsConfig
 
 
 def _scenario(duration=0.6, **faults):
@@ -99,3 +105,73 @@ def test_a_stuck_sensor_holds_and_a_dropped_one_stops_the_run_by_name():
 def test_bad_fault_fields_are_refused_by_name(fields, message):
     with pytest.raises(ValueError, match=message):
         _scenario(**fields)
+
+
+def test_each_fault_is_a_dataclass_of_its_kind_in_the_stations_order():
+    config = FaultsConfig(sensor_noise_std=1e-4, sensor_resolution=1e-5, sensor_delay_steps=2,
+                          stuck_leg=3, stuck_time=0.1, dropped_leg=4, dropped_time=0.2,
+                          force_saturation=50.0, failed_leg=5, failed_time=0.3)
+    assert config.validate(duration=1.0).kinds() == [
+        fault_kinds.SensorNoiseFault(1e-4), fault_kinds.QuantizationFault(1e-5),
+        fault_kinds.SensorDelayFault(2), fault_kinds.StuckSensorFault(3, 0.1),
+        fault_kinds.DroppedSensorFault(4, 0.2), fault_kinds.ForceSaturationFault(50.0),
+        fault_kinds.FailedLegFault(5, 0.3)]
+    assert FaultsConfig().kinds() == []
+    # Each kind names the fields of `faults:` it owns; together they are the section.
+    owned = [name for kind in fault_kinds.FAULT_KINDS for name in kind.fields]
+    assert sorted(owned) == sorted(f.name for f in dataclasses.fields(FaultsConfig))
+
+
+@dataclasses.dataclass(frozen=True)
+class _LegOneBias(SensorFault):
+    """A toy sensor fault, added as a new kind would be: leg 1 reads 1 mm long."""
+
+    @staticmethod
+    def check(config, *, duration):
+        if config.force_saturation == 1.0:
+            raise ValueError("faults.bias: not with a 1 N saturation")
+
+    @staticmethod
+    def active(config):
+        return True
+
+    @classmethod
+    def from_config(cls, config):
+        return cls()
+
+    def measure(self, r, step):
+        r = r.copy()
+        r[0] += 1e-3
+        return r
+
+
+@dataclasses.dataclass(frozen=True)
+class _HalfForces(ActuationFault):
+    """A toy actuation fault: every leg delivers half its force."""
+
+    check = staticmethod(_LegOneBias.check)
+    active = staticmethod(_LegOneBias.active)
+    from_config = classmethod(lambda cls, config: cls())
+
+    def add(self, builder):
+        from pydrake.systems.primitives import Gain
+
+        half = builder.AddNamedSystem("half_forces", Gain(0.5, 6))
+        return half.get_input_port(), half.get_output_port()
+
+
+def test_a_new_kind_of_fault_needs_its_class_and_its_entry_only(monkeypatch):
+    # The station, the checks and the sensor-fault system take whatever FAULT_KINDS holds.
+    monkeypatch.setattr(fault_kinds, "FAULT_KINDS",
+                        (*fault_kinds.FAULT_KINDS, _LegOneBias, _HalfForces))
+    with pytest.raises(ValueError, match="scenario complex_trajectory: faults.bias: not with"):
+        _scenario(force_saturation=1.0)
+    run = simulate(build_closed_loop(_scenario(0.1, force_saturation=40.0), "pd"))
+    s = run.signals
+    assert run.status == "ok"
+    np.testing.assert_allclose(s["measured_leg_lengths"][:, 0] - s["leg_lengths"][:, 0],
+                               1e-3, atol=1e-12)
+    np.testing.assert_array_equal(s["measured_leg_lengths"][:, 1:], s["leg_lengths"][:, 1:])
+    # The saturation (the registry's order: before the new kind), then the halving.
+    np.testing.assert_array_equal(s["applied_leg_forces"],
+                                  0.5 * np.clip(s["leg_forces"], -40.0, 40.0))

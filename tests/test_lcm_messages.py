@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from gsp_drake import lcmtypes
-from gsp_drake.cli.hardware import link_key
 from gsp_drake.hardware.auth import KeyFileError, read_key, write_key
 from gsp_drake.hardware.messages import (
     FAULT_BITS,
@@ -27,6 +26,7 @@ from gsp_drake.hardware.messages import (
     encode_status,
     fault_names,
 )
+from gsp_drake.hardware.programs import link_key
 from gsp_drake.hardware.realtime import RealtimeSettings, realtime_settings
 from gsp_drake.lcmtypes import lcmt_gsp_command, lcmt_gsp_status
 
@@ -151,14 +151,17 @@ def test_key_files(tmp_path):
         read_key(bad)
     with pytest.raises(KeyFileError, match="No such file"):
         read_key(tmp_path / "missing.key")
-    # Over udpm a key is needed unless --insecure (then a warning); memq needs none.
+    # Over udpm a key is needed unless insecure (then a warning); memq needs none. The
+    # library names its parameters (the command line: --key, --insecure).
     udpm = "udpm://239.255.76.67:7667?ttl=0"
-    with pytest.raises(ValueError, match="--key FILE"):
-        link_key(udpm, None, False)
-    assert link_key(udpm, None, True)[1].startswith("warning: --insecure")
-    assert link_key("memq://", None, False) == (None, "")
+    with pytest.raises(ValueError, match="give `key_file` FILE .* or `insecure`"):
+        link_key(udpm)
+    assert link_key(udpm, insecure=True)[1].startswith("warning: `insecure`")
+    assert link_key("memq://") == (None, "")
     os.chmod(path, 0o600)
-    assert link_key(udpm, str(path), False) == (bytes.fromhex(text), "")
+    assert link_key(udpm, str(path)) == (bytes.fromhex(text), "")
+    with pytest.raises(ValueError, match="`key_file` and `insecure`: give one of them"):
+        link_key(udpm, str(path), insecure=True)
 
 
 def test_the_programs_refuse_a_udpm_bus_without_a_key_and_a_bad_key(tmp_path, capsys):

@@ -1,10 +1,11 @@
 """``tracking_metrics`` on hand-made signals with hand-computed values (its convergence
-definition fills a column of the paper's Table 2)."""
+definition fills a column of the paper's Table 2); the scorecard metrics' table refuses a bad
+row, and names its metrics."""
 
 import numpy as np
 import pytest
 
-from gsp_drake.metrics import tracking_metrics
+from gsp_drake.metrics import METRICS, ScorecardMetric, scorecard_metric, tracking_metrics
 
 
 def test_average_effort_variation_and_peak():
@@ -74,3 +75,30 @@ def test_design_margins_of_a_run():
     np.testing.assert_allclose(at_home["max_universal_angle_deg"], 0.0, atol=1e-6)
     np.testing.assert_allclose(at_home["max_ball_angle_deg"], 0.0, atol=1e-6)
     assert 3 < m["max_condition_number"] < 50
+
+
+def test_a_bad_table_row_is_refused_naming_it():
+    with pytest.raises(ValueError, match="'case2_error_s': a metric in m is named ..._m"):
+        ScorecardMetric("case2_error_s", "m", "case2")
+    with pytest.raises(ValueError, match="'failed_runs': a count of failed runs is not "
+                                         "tunable"):
+        ScorecardMetric("failed_runs", "runs", kind="failed")
+    with pytest.raises(ValueError, match="'x_share': below is given for a share"):
+        ScorecardMetric("x_share", "share", "robustness", kind="share")
+    with pytest.raises(ValueError, match="unit 'mm' is not one of"):
+        ScorecardMetric("x_mm", "mm", "case2")
+    with pytest.raises(ValueError, match="'x_m': a part is given unless"):
+        ScorecardMetric("x_m", "m")
+
+
+def test_a_metric_is_looked_up_by_name_and_a_tuning_one_must_be_tunable():
+    assert scorecard_metric("failed_runs") is METRICS[-1]
+    assert scorecard_metric("case2_error_m", tunable=True).part == "case2"
+    with pytest.raises(ValueError, match=r"^unknown metric 'case2_eror_m' \(metrics: "
+                                         r"case2_error_m, .*, failed_runs\)$"):
+        scorecard_metric("case2_eror_m")
+    with pytest.raises(ValueError, match=r"^metric 'failed_runs' cannot be tuned on "
+                                         r"\(tunable metrics: case2_error_m, .*_error_m\)$"):
+        scorecard_metric("failed_runs", tunable=True)
+    with pytest.raises(ValueError, match="unknown metric '3'"):
+        scorecard_metric(3)

@@ -15,6 +15,9 @@ from gsp_drake.metrics import run_metrics
 from gsp_drake.model import plant as plant_module
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
 from gsp_drake.simulation.closed_loop import holds_in_context
+from gsp_drake.station.drives.base import joint_actuators
+from gsp_drake.station.drives.electric import ElectricDrive
+from gsp_drake.station.drives.ideal import IdealDrive
 
 SCENARIO = """base: complex_trajectory
 geometry: table1
@@ -165,20 +168,45 @@ def test_apply_is_the_one_place_that_knows_what_a_context_holds():
                                rtol=1e-9, atol=1e-9)
 
 
+def _plant_inputs(station):
+    """The station's subsystems that its ``leg_force_command`` input goes to, by name."""
+    from pydrake.systems.framework import InputPortIndex
+
+    locators = station.diagram.GetInputPortLocators(
+        InputPortIndex(station.port("leg_force_command").get_index()))
+    return [(system.get_name(), system.get_input_port(int(index)).get_name())
+            for system, index in locators]
+
+
 def test_electric_drives_change_the_run_and_ideal_ones_do_not():
     ideal = load_scenario("complex_trajectory", overlay="{duration: 0.3}")
     electric = load_scenario("complex_trajectory",
                              overlay="{duration: 0.3, drives: {kind: electric}}")
     ideal_loop = build_closed_loop(ideal, "linear_smc")
-    ideal_run = simulate(ideal_loop)
+    ideal_context = ideal_loop.default_context()
+    ideal_run = simulate(ideal_loop, ideal_context)
     a, ideal_signals = run_metrics(ideal_run)
-    b, signals = run_metrics(simulate(build_closed_loop(electric, "linear_smc")))
+    electric_loop = build_closed_loop(electric, "linear_smc")
+    b, signals = run_metrics(simulate(electric_loop))
     assert a["status"] == b["status"] == "ok"
-    # Ideal drives are the force sources themselves: no drive system in the station, the
-    # commanded forces are what the plant gets, and `{kind: ideal}` spelled out is the same
-    # run to the last bit.
-    assert ideal_loop.station.drives is None and ideal_loop.station.commanded_is_applied
+    # Ideal drives are the force sources themselves: the station's command goes straight
+    # into the plant's actuation (an electric drive's into its current command), the plant
+    # keeps its model file's rotor inertia, gear ratio and damping in the run's Context, and
+    # the commanded forces are what the plant gets.
+    assert isinstance(ideal_loop.station.drive, IdealDrive)
+    assert isinstance(electric_loop.station.drive, ElectricDrive)
+    plant = ideal_loop.gsp.plant
+    assert _plant_inputs(ideal_loop.station) == [(plant.get_name(), "actuation")]
+    assert _plant_inputs(electric_loop.station) == [("drive_force_to_current", "u0")]
+    plant_context = plant.GetMyContextFromRoot(ideal_context)
+    legs = ideal_loop.gsp.prismatic
+    for joint, actuator in zip(legs, joint_actuators(plant, legs)):
+        assert joint.GetDamping(plant_context) == joint.default_damping() == 0.0
+        assert actuator.rotor_inertia(plant_context) == actuator.default_rotor_inertia()
+        assert actuator.gear_ratio(plant_context) == actuator.default_gear_ratio()
+    assert ideal_loop.station.commanded_is_applied
     assert "drive_currents" not in ideal_signals and "applied_leg_forces" not in ideal_signals
+    # `{kind: ideal}` spelled out is the same run to the last bit.
     spelled = load_scenario("complex_trajectory",
                             overlay="{duration: 0.3, drives: {kind: ideal}}")
     np.testing.assert_array_equal(
@@ -187,9 +215,7 @@ def test_electric_drives_change_the_run_and_ideal_ones_do_not():
     assert "current_limited" not in a["events"] and b["events"]["current_limited"] == []
     assert np.mean(b["average_tracking_error_m"]) != np.mean(a["average_tracking_error_m"])
     # The currents the drives carry are the commanded forces over the force per amp, lagged.
-    from gsp_drake.station.drives.config import resolve_drives
-
-    params = resolve_drives(electric.drives)
+    params = electric_loop.station.drive.params
     currents, forces = signals["drive_currents"], signals["leg_forces"]
     assert np.abs(currents[100:]).max() < params.current_limit
     assert np.abs(currents[200] - forces[199] / params.force_per_amp).max() < \

@@ -14,7 +14,11 @@ import yaml
 
 from gsp_drake.cli import build_parser, main
 from gsp_drake.control.registry import read_parameters_file
+from gsp_drake.metrics import METRICS
 from gsp_drake.scoring import tuning
+from gsp_drake.scoring.battery import PARTS
+from gsp_drake.scoring.objective import Constraint, ParameterRange, objective_from_data
+from gsp_drake.scoring.study import STUDY_NAME, check_inputs, part_sweeps
 from gsp_drake.sweeps.sweep import execute
 
 PD = {"parameters": {"kp": {"low": 500.0, "high": 20000.0, "log": True},
@@ -53,7 +57,7 @@ def tuned(tmp_path_factory, client):
 
 def test_tuning_pd_lowers_the_case2_error_below_the_defaults(tuned, client, tmp_path):
     folder, _, result = tuned
-    (sweep,) = tuning._part_sweeps("pd", ["case2"]).values()
+    (sweep,) = part_sweeps("pd", ["case2"]).values()
     (task,) = sweep.tasks()
     default = client.submit(execute, task, scenario_text=sweep.scenario_text,
                             pure=False).result()
@@ -99,7 +103,7 @@ def test_the_same_command_resumes(client, tmp_path):
     first = tuning.tune("pd", spec, out, trials=2, log=_quiet, client=client)
     assert first.ran == 2
     # A process killed mid-trial leaves it RUNNING: marked failed, not counted, on resume.
-    study = optuna.load_study(study_name=tuning.STUDY_NAME,
+    study = optuna.load_study(study_name=STUDY_NAME,
                               storage=f"sqlite:///{out / 'tune.db'}")
     study.ask()
     lines = []
@@ -134,15 +138,34 @@ BAD = [
     ("no parameters", {"parameters": {}}, "parameters: none given"),
     ("unknown range field", {"parameters": {"kp": {"low": 1.0, "high": 2.0, "steps": 1}}},
      "parameters.kp: unknown field 'steps'"),
+    ("non-tunable metric", {"minimize": {"failed_runs": 1.0}},
+     "minimize: metric 'failed_runs' cannot be tuned on (tunable metrics: case2_error_m"),
+    ("non-tunable constraint", {"constraints": {"failed_runs": {"max": 0}}},
+     "constraints: metric 'failed_runs' cannot be tuned on"),
+    ("unknown constraint metric", {"constraints": {"case9_error_m": {"max": 1.0}}},
+     "constraints: unknown metric 'case9_error_m' (metrics: case2_error_m"),
 ]
 
 
 @pytest.mark.parametrize(("case", "change", "named"), BAD, ids=[b[0] for b in BAD])
 def test_a_bad_objective_is_refused_by_name_before_any_trial(tmp_path, case, change, named):
     spec = _spec(tmp_path, {**PD, **change})
-    with pytest.raises(ValueError, match="objective spec .*" + re.escape(named)):
-        tuning.check_inputs(controller="pd", objective=spec, trials=3, out=tmp_path / "out")
+    with pytest.raises(ValueError, match="objective spec .*" + re.escape(named)) as error:
+        check_inputs(controller="pd", objective=spec, trials=3, out=tmp_path / "out")
+    assert "\n" not in str(error.value)
     assert not (tmp_path / "out" / "tune.db").exists()
+
+
+@pytest.mark.parametrize("metric", [m for m in METRICS if m.tunable], ids=lambda m: m.name)
+def test_every_tunable_metric_of_the_table_names_the_battery_part_a_trial_runs(metric):
+    """The metrics' table is what ``tune`` reads: each tunable metric is accepted, in the
+    objective and as a constraint, and its trial runs its part (no parallel list to forget)."""
+    spec = {**PD, "minimize": {metric.name: 1.0}}
+    assert objective_from_data(spec, "pd").parts == [metric.part]
+    spec = {**PD, "constraints": {metric.name: {"max": 1.0}}}
+    assert objective_from_data(spec, "pd").parts == sorted(
+        {"case2", metric.part}, key=list(PARTS).index)
+    assert not [m for m in METRICS if m.kind == "failed" and m.tunable]
 
 
 def test_parameters_valid_only_together_are_accepted_and_sampled_on_their_grid(tmp_path):
@@ -152,14 +175,14 @@ def test_parameters_valid_only_together_are_accepted_and_sampled_on_their_grid(t
                            "n": {"low": 3, "high": 5, "step": 2}},
             "minimize": {"case3_step100_error_m": 1.0}, "log": True,
             "constraints": {"case2_error_m": {"max": "4e-5"}}}  # PyYAML's 4e-5 is a text
-    objective = tuning.objective_from_data(spec, "finite_time_smc")
-    assert objective.parameters["m"] == tuning.ParameterRange(5, 7, False, True, 2)
+    objective = objective_from_data(spec, "finite_time_smc")
+    assert objective.parameters["m"] == ParameterRange(5, 7, False, True, 2)
     assert objective.parts == ["case2", "case3"]
-    assert objective.constraints == (tuning.Constraint("case2_error_m", "max", 4e-5),)
+    assert objective.constraints == (Constraint("case2_error_m", "max", 4e-5),)
     spec["parameters"]["m"]["high"] = 11
     with pytest.raises(ValueError, match=r"parameters.m: controller 'finite_time_smc': m/n "
                                          r"must lie in \(1, 2\), got 11/3"):
-        tuning.objective_from_data(spec, "finite_time_smc")
+        objective_from_data(spec, "finite_time_smc")
 
 
 def _has_tune_command():

@@ -47,9 +47,11 @@ start and Fedorov exchanges over candidates drawn from the workspace.
 """
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.jacobian import leg_jacobians
@@ -104,12 +106,12 @@ def parameters_of(geometry: GspGeometry) -> np.ndarray:
                             geometry.leg_reading_offsets]).ravel()
 
 
-def _unpack(theta):
+def _unpack(theta: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = np.asarray(theta, float).reshape(6, PARAMETERS_PER_LEG)
     return t[:, :3], t[:, 3:6], t[:, 6]
 
 
-def geometry_with(nominal: GspGeometry, theta) -> GspGeometry:
+def geometry_with(nominal: GspGeometry, theta: ArrayLike) -> GspGeometry:
     """``nominal`` with its joint centres and leg-reading offsets from θ (the rest kept)."""
     a, b, offsets = _unpack(theta)
     return dataclasses.replace(nominal, base_points=a, platform_points=b,
@@ -124,9 +126,10 @@ class Measurements:
     positions: np.ndarray
     quaternions: np.ndarray
     readings: np.ndarray
-    times: np.ndarray = None
+    # (K,) s. Any: None is taken (0, 1, 2, ...), and __post_init__ always leaves an array.
+    times: Any = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         p = np.array(self.positions, float).reshape(-1, 3)
         count = len(p)
         q = np.array(self.quaternions, float).reshape(count, 4)
@@ -140,15 +143,17 @@ class Measurements:
             value.setflags(write=False)
             object.__setattr__(self, name, value)
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.positions)
 
-    def subset(self, index) -> "Measurements":
+    def subset(self, index: np.ndarray | slice | list[int]) -> "Measurements":
+        """The measurements at ``index`` (an index array, a mask or a slice)."""
         return Measurements(self.positions[index], self.quaternions[index],
                             self.readings[index], self.times[index])
 
 
-def _leg_kinematics(theta, positions, quaternions):
+def _leg_kinematics(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """R (K, 3, 3), lengths (K, 6) and the leg Jacobian J (K, 6, 6) under θ (its first three
     columns are the unit legs u)."""
     a, b, _ = _unpack(theta)
@@ -158,19 +163,21 @@ def _leg_kinematics(theta, positions, quaternions):
     return R, lengths, J
 
 
-def predicted_readings(theta, positions, quaternions) -> np.ndarray:
+def predicted_readings(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
+                      ) -> np.ndarray:
     """The readings (K, 6) the platform θ gives at the poses: true length - δ_i."""
     _, lengths, _ = _leg_kinematics(theta, positions, quaternions)
     return lengths - _unpack(theta)[2]
 
 
-def residuals(theta, measurements: Measurements) -> np.ndarray:
+def residuals(theta: ArrayLike, measurements: Measurements) -> np.ndarray:
     """e (K, 6) = |p + R b_i - a_i| - (reading + δ_i), m."""
     return predicted_readings(theta, measurements.positions, measurements.quaternions) - \
         measurements.readings
 
 
-def identification_jacobian(theta, positions, quaternions) -> np.ndarray:
+def identification_jacobian(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
+                           ) -> np.ndarray:
     """∂e/∂θ (K, 6, 42): row (k, i) is -u_ikᵀ, (R_kᵀ u_ik)ᵀ, -1 in leg i's 7 columns."""
     R, _, J = _leg_kinematics(theta, positions, quaternions)
     u = J[..., :3]
@@ -183,7 +190,7 @@ def identification_jacobian(theta, positions, quaternions) -> np.ndarray:
     return G.reshape(count, 6, PARAMETER_COUNT)
 
 
-def pose_jacobian(theta, positions, quaternions) -> np.ndarray:
+def pose_jacobian(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike) -> np.ndarray:
     """∂e/∂[p; φ] (K, 6, 6), φ a small rotation of the pose in B: the leg Jacobian, rows
     [u_ik, (R_k b_i) x u_ik]."""
     return _leg_kinematics(theta, positions, quaternions)[2]
@@ -198,7 +205,7 @@ class NoiseModel:
     orientation_std: float = 0.0
     reading_std: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if not (np.isfinite(value) and value >= 0):
@@ -217,7 +224,8 @@ class NoiseModel:
         radius = float(np.sqrt(np.mean(np.sum(geometry.platform_points ** 2, axis=1))))
         return position_std / radius
 
-    def residual_covariances(self, theta, positions, quaternions) -> np.ndarray:
+    def residual_covariances(self, theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
+                             ) -> np.ndarray:
         """Σ_k (K, 6, 6) of each pose's six residuals. Without reading errors, a floor of
         (1e-6 position_std)² on the readings keeps Σ_k invertible at a singular pose."""
         J = pose_jacobian(theta, positions, quaternions)
@@ -226,12 +234,14 @@ class NoiseModel:
         reading = max(self.reading_std, 1e-6 * self.position_std)
         return np.einsum("kia,a,kja->kij", J, S, J) + reading ** 2 * np.eye(6)
 
-    def whitening(self, theta, positions, quaternions) -> np.ndarray:
+    def whitening(self, theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
+                 ) -> np.ndarray:
         """W_k (K, 6, 6) = L_k⁻¹ with Σ_k = L_k L_kᵀ: W_k e_k has unit covariance."""
         L = np.linalg.cholesky(self.residual_covariances(theta, positions, quaternions))
         return np.linalg.inv(L)
 
-    def perturb(self, positions, quaternions, readings, rng):
+    def perturb(self, positions: ArrayLike, quaternions: ArrayLike, readings: ArrayLike,
+                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Measured (positions, quaternions, readings) of true ones, with these errors."""
         positions = np.asarray(positions, float)
         readings = np.asarray(readings, float)
@@ -264,16 +274,18 @@ class Identifiability:
     identifiable_condition_number: float  # σ_max / σ_min over the identifiable ones
     observability_index: float  # Borm & Menq's O1 over all 42
     identifiable_basis: np.ndarray  # (42, r), orthonormal
-    unidentifiable: list  # [Direction]: the null directions, canonical and named
-    weakest: list  # [Direction]: the least-determined identifiable directions, named
+    unidentifiable: list[Direction]  # the null directions, canonical and named
+    weakest: list[Direction]  # the least-determined identifiable directions, named
     tolerance: float
 
     @property
     def rank(self) -> int:
+        """The number of identifiable directions."""
         return self.identifiable_basis.shape[1]
 
     @property
     def unidentifiable_basis(self) -> np.ndarray:
+        """An orthonormal basis (42, 42 - rank) of the unidentifiable directions."""
         if not self.unidentifiable:
             return np.zeros((PARAMETER_COUNT, 0))
         return scipy.linalg.orth(np.column_stack([d.vector for d in self.unidentifiable]))
@@ -285,7 +297,7 @@ class Identifiability:
         return np.linalg.norm(N, axis=1) < 1e-6
 
 
-def observability_index(singular_values, poses: int) -> float:
+def observability_index(singular_values: ArrayLike, poses: int) -> float:
     """Borm & Menq's O1 = (σ_1 ⋯ σ_L)^(1/L) / √m, m the number of poses (0 if any σ is)."""
     s = np.asarray(singular_values, float)
     if np.any(s <= 0):
@@ -293,14 +305,14 @@ def observability_index(singular_values, poses: int) -> float:
     return float(np.exp(np.mean(np.log(s))) / np.sqrt(poses))
 
 
-def _mean_rotation(quaternions):
+def _mean_rotation(quaternions: ArrayLike) -> np.ndarray:
     """The rotation matrix of the quaternions' average (principal eigenvector of Σ q qᵀ)."""
     q = np.asarray(quaternions, float)
     _, vectors = np.linalg.eigh(q.T @ q)
     return rotation_matrix(vectors[:, -1])
 
 
-def _leg_frames(theta, positions, quaternions):
+def _leg_frames(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike) -> list[np.ndarray]:
     """Per leg, the 7 x 7 orthogonal map from (a_i, b_i, δ_i) to leg-aligned coordinates:
     base point along / across (horizontal) / across (vertical plane) the leg's mean direction
     in B, the same for the platform point in P (at the poses' mean orientation), the offset."""
@@ -327,7 +339,7 @@ _AXES = ("along leg {i}", "across leg {i} (horizontally)", "across leg {i} (in i
          "plane)")
 
 
-def describe_direction(leg: int, aligned) -> str:
+def describe_direction(leg: int, aligned: ArrayLike) -> str:
     """Words for a direction of leg ``leg``'s parameters given in leg-aligned coordinates
     (7,): its large components (at least 20 % of the largest), the offset first, e.g. "leg 3
     offset and platform point 3 along leg 3", then the combination's coefficients."""
@@ -354,7 +366,7 @@ def describe_direction(leg: int, aligned) -> str:
     return f"{' and '.join(parts)} ({combination})"
 
 
-def _canonical(M):
+def _canonical(M: np.ndarray) -> np.ndarray:
     """A basis of the column space of M (7, d) with d unit entries at pivot rows (pivoted QR):
     sparse, so each vector names few parameters."""
     _, _, pivots = scipy.linalg.qr(M.T, pivoting=True)
@@ -362,8 +374,9 @@ def _canonical(M):
     return basis / np.linalg.norm(basis, axis=0)
 
 
-def identifiability(theta, positions, quaternions, *, tolerance=RELATIVE_SINGULAR_TOLERANCE,
-                    weakest=6) -> Identifiability:
+def identifiability(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike, *,
+                    tolerance: float = RELATIVE_SINGULAR_TOLERANCE, weakest: int = 6
+                    ) -> Identifiability:
     """The SVD of the identification Jacobian at θ over the poses: the identifiable subspace,
     the named unidentifiable directions (σ < ``tolerance`` σ_max) and the ``weakest``
     least-determined identifiable ones, the condition numbers and O1."""
@@ -418,7 +431,7 @@ def identifiability(theta, positions, quaternions, *, tolerance=RELATIVE_SINGULA
         tolerance=float(tolerance))
 
 
-def orientation_spread(quaternions) -> float:
+def orientation_spread(quaternions: ArrayLike) -> float:
     """The largest rotation (rad) of any pose from the first one's orientation."""
     q = np.asarray(quaternions, float).reshape(-1, 4)
     return float(np.max(rotation_angle_between(q[:1], q)))
@@ -453,10 +466,12 @@ class Calibration:
 
     @property
     def change(self) -> np.ndarray:
+        """θ - θ_nominal (42,), m."""
         return self.theta - self.nominal
 
 
-def _whitened(theta, measurements, noise):
+def _whitened(theta: ArrayLike, measurements: Measurements, noise: NoiseModel | None
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Whitened residuals (6K,) and Jacobian (6K, 42) at θ."""
     e = residuals(theta, measurements)
     G = identification_jacobian(theta, measurements.positions, measurements.quaternions)
@@ -467,15 +482,17 @@ def _whitened(theta, measurements, noise):
     return e.ravel(), G.reshape(-1, PARAMETER_COUNT)
 
 
-def _levenberg_marquardt(theta0, start, basis, measurements, noise, weights_at,
-                         max_iterations):
+def _levenberg_marquardt(theta0: np.ndarray, start: np.ndarray, basis: np.ndarray,
+                         measurements: Measurements, noise: NoiseModel | None,
+                         weights_at: np.ndarray, max_iterations: int
+                        ) -> tuple[np.ndarray, int, bool]:
     """Minimises the whitened residuals over θ = θ0 + basis z (Marquardt's scaled damping,
     Nielsen's update), from ``start`` projected on the subspace; the whitening is held at
     ``weights_at``. Returns (θ, iterations, converged)."""
     W = None if noise is None else noise.whitening(weights_at, measurements.positions,
                                                    measurements.quaternions)
 
-    def evaluate(z):
+    def evaluate(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         theta = theta0 + basis @ z
         e = residuals(theta, measurements)
         G = identification_jacobian(theta, measurements.positions, measurements.quaternions)
@@ -515,8 +532,8 @@ def _levenberg_marquardt(theta0, start, basis, measurements, noise, weights_at,
 
 
 def calibrate(nominal: GspGeometry, measurements: Measurements, *,
-              noise: NoiseModel | None = None, tolerance=RELATIVE_SINGULAR_TOLERANCE,
-              max_iterations=100) -> Calibration:
+              noise: NoiseModel | None = None, tolerance: float = RELATIVE_SINGULAR_TOLERANCE,
+              max_iterations: int = 100) -> Calibration:
     """Identifies the 42 parameters from the measurements, starting from ``nominal``:
     Levenberg-Marquardt on the (whitened) residuals in the identifiable subspace (found at
     the nominal, then again at the solution with the whitening there), the unidentifiable
@@ -577,7 +594,8 @@ def fk_pose_errors(geometry: GspGeometry,
     return position, orientation
 
 
-def predicted_pose_errors(calibration: Calibration, positions, quaternions) -> dict:
+def predicted_pose_errors(calibration: Calibration, positions: ArrayLike, quaternions: ArrayLike
+                          ) -> dict[str, np.ndarray]:
     """Over poses (N,): the predicted pose error's standard deviation after calibration
     (position m, orientation rad: √trace of the 3 x 3 blocks of J⁻¹ G Cov Gᵀ J⁻ᵀ, J the leg
     Jacobian and G the identification Jacobian there) and the error the nominal geometry makes
@@ -596,8 +614,8 @@ def predicted_pose_errors(calibration: Calibration, positions, quaternions) -> d
     }
 
 
-def perturbed_geometry(nominal: GspGeometry, rng, *, joint_error=2e-3,
-                       offset_error=1e-3) -> GspGeometry:
+def perturbed_geometry(nominal: GspGeometry, rng: np.random.Generator, *,
+                       joint_error: float = 2e-3, offset_error: float = 1e-3) -> GspGeometry:
     """A 'built' platform: every joint centre coordinate moved by uniform ±``joint_error``
     and every leg-reading offset uniform ±``offset_error`` (m) from ``nominal``'s."""
     return dataclasses.replace(
@@ -609,9 +627,10 @@ def perturbed_geometry(nominal: GspGeometry, rng, *, joint_error=2e-3,
                                                                       offset_error, 6))
 
 
-def simulate_measurements(truth: GspGeometry, positions, quaternions, *,
-                          noise: NoiseModel | None = None, rng=None,
-                          times=None) -> Measurements:
+def simulate_measurements(truth: GspGeometry, positions: ArrayLike, quaternions: ArrayLike, *,
+                          noise: NoiseModel | None = None,
+                          rng: np.random.Generator | None = None,
+                          times: ArrayLike | None = None) -> Measurements:
     """What an instrument and the legs of the platform ``truth`` report at the poses: the
     readings true length - offset, then the noise model's errors on poses and readings.
     ValueError naming the pose and the leg if a pose is outside ``truth``'s stroke."""
@@ -637,6 +656,8 @@ def simulate_measurements(truth: GspGeometry, positions, quaternions, *,
 
 @dataclasses.dataclass
 class PosePlan:
+    """Planned calibration poses and the nominal platform's O1 and condition number there."""
+
     positions: np.ndarray  # (N, 3)
     quaternions: np.ndarray  # (N, 4)
     observability_index: float
@@ -644,9 +665,11 @@ class PosePlan:
     candidates: int  # how many reachable candidates the poses were chosen from
 
 
-def candidate_poses(geometry: GspGeometry, count: int, rng, *, translation=PLAN_TRANSLATION,
-                    rotation_deg=PLAN_ROTATION_DEG, stroke_margin=PLAN_STROKE_MARGIN,
-                    max_condition=PLAN_MAX_CONDITION) -> tuple[np.ndarray, np.ndarray]:
+def candidate_poses(geometry: GspGeometry, count: int, rng: np.random.Generator, *,
+                    translation: float = PLAN_TRANSLATION,
+                    rotation_deg: float = PLAN_ROTATION_DEG,
+                    stroke_margin: float = PLAN_STROKE_MARGIN,
+                    max_condition: float = PLAN_MAX_CONDITION) -> tuple[np.ndarray, np.ndarray]:
     """``count`` reachable poses drawn uniformly in the box ±``translation`` m about home,
     roll/pitch/yaw ±``rotation_deg`` (as ``workspace.sample_poses`` draws): within the stroke
     less ``stroke_margin``, with a leg Jacobian condition number up to ``max_condition``
@@ -658,7 +681,9 @@ def candidate_poses(geometry: GspGeometry, count: int, rng, *, translation=PLAN_
                           max_condition=max_condition)
     limits = np.full(3, translation)
     angle = np.deg2rad(rotation_deg)
-    positions, quaternions, have, drawn = [], [], 0, 0
+    positions: list[np.ndarray] = []
+    quaternions: list[np.ndarray] = []
+    have, drawn = 0, 0
     while have < count:
         if drawn >= 20_000 and have < drawn / 200:
             raise ValueError(f"only {have} of {drawn} poses drawn within ±{translation:g} m "
@@ -677,15 +702,16 @@ def candidate_poses(geometry: GspGeometry, count: int, rng, *, translation=PLAN_
     return np.concatenate(positions)[:count], np.concatenate(quaternions)[:count]
 
 
-def _leg_rows(theta, positions, quaternions):
+def _leg_rows(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike) -> np.ndarray:
     """Per pose and leg, the 7 Jacobian entries of that leg's row (N, 6, 7)."""
     G = identification_jacobian(theta, positions, quaternions)
     return np.stack([G[:, i, PARAMETERS_PER_LEG * i:PARAMETERS_PER_LEG * (i + 1)]
                      for i in range(6)], axis=1)
 
 
-def plan_poses(geometry: GspGeometry, count: int, rng, *, candidates=PLAN_CANDIDATES,
-               translation=PLAN_TRANSLATION, rotation_deg=PLAN_ROTATION_DEG) -> PosePlan:
+def plan_poses(geometry: GspGeometry, count: int, rng: np.random.Generator, *,
+               candidates: int = PLAN_CANDIDATES, translation: float = PLAN_TRANSLATION,
+               rotation_deg: float = PLAN_ROTATION_DEG) -> PosePlan:
     """``count`` distinct reachable poses, of ``candidates`` drawn by ``candidate_poses``,
     maximising the nominal platform's observability index (``choose_poses``)."""
     if candidates < count:
@@ -695,8 +721,8 @@ def plan_poses(geometry: GspGeometry, count: int, rng, *, candidates=PLAN_CANDID
     return choose_poses(geometry, count, P, Q)
 
 
-def choose_poses(geometry: GspGeometry, count: int, positions, quaternions, *,
-                 sweeps=20) -> PosePlan:
+def choose_poses(geometry: GspGeometry, count: int, positions: ArrayLike, quaternions: ArrayLike, *,
+                 sweeps: int = 20) -> PosePlan:
     """The ``count`` distinct poses of the candidates (positions (C, 3), quaternions (C, 4))
     that maximise the observability index O1 of the nominal platform: greedy (each pose the
     one that raises log det(JᵀJ) most), then Fedorov exchanges (swap a chosen pose for a
@@ -713,7 +739,7 @@ def choose_poses(geometry: GspGeometry, count: int, positions, quaternions, *,
     outer = np.einsum("cia,cib->ciab", rows, rows)
     ridge = 1e-9 * np.eye(PARAMETERS_PER_LEG)
 
-    def gains(information, available):
+    def gains(information: np.ndarray, available: np.ndarray) -> np.ndarray:
         inverse = np.linalg.inv(information)  # (6, 7, 7)
         quadratic = np.einsum("cia,iab,cib->ci", rows, inverse, rows)
         gain = np.log1p(quadratic).sum(axis=1)

@@ -1,6 +1,7 @@
-"""``gsp-drake calibrate``: kinematic calibration from a measurement file
-(``gsp_drake.calibration.model`` does the mathematics), its pose planning and its
-measurement simulation.
+"""Kinematic calibration from a measurement file (``gsp_drake.calibration.model`` does the
+mathematics), its pose planning and its measurement simulation: ``calibrate_measurements``,
+``write_pose_plan`` and ``write_simulated_measurements``, which ``gsp-drake calibrate``,
+``calibrate plan`` and ``calibrate simulate`` call.
 
 Files: a measurement CSV has the header ``t,x,y,z,qw,qx,qy,qz,r1,...,r6`` (any column order; the
 platform pose p_BoPo_B in m and R_BP's quaternion, w first, as the instrument measured them;
@@ -12,22 +13,21 @@ held-out validation and the predicted pose error over the workspace, ``DIR/calib
 its figures.
 """
 
-import argparse
-import collections.abc
-import contextlib
 import csv
 import dataclasses
 import io
-import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
+from numpy.typing import ArrayLike
 
 from gsp_drake import files
 from gsp_drake.calibration import model as calibration
-from gsp_drake.errors import shorten
+from gsp_drake.errors import RunFailedError, refusing, shorten
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import QUATERNION_NORM_TOLERANCE
 from gsp_drake.kinematics.workspace import Workspace, sample_poses
@@ -50,13 +50,13 @@ MAX_NOMINAL_RESIDUAL = 0.05
 # The predicted pose error is evaluated over this many poses of the operating workspace.
 PREDICTION_POSES = 500
 MIN_FIT_POSES = calibration.MIN_POSES
-FIT_COMMAND = "fit"  # the sub-command a measurement file stands for
 
 
 # ---------------------------------------------------------------------------- files
 
 
-def _read_csv(path, what, required, allowed):
+def _read_csv(path: str | Path, what: str, required: Sequence[str],
+              allowed: Sequence[str]) -> dict[str, np.ndarray]:
     """The rows of a CSV whose header holds every ``required`` column and only ``allowed``
     ones, as a dict of float arrays; ValueError naming the file, row and column of anything
     else (a missing column, a non-number, NaN or inf, a ragged row)."""
@@ -70,17 +70,14 @@ def _read_csv(path, what, required, allowed):
                          f"{','.join(required)}") from None
     except csv.Error as error:
         raise ValueError(f"{what} {path}: malformed CSV ({error})") from None
-    duplicated = sorted({name for name in header if header.count(name) > 1})
-    if duplicated:
-        raise ValueError(f"{what} {path}: column {duplicated[0]!r} appears more than once")
-    missing = [name for name in required if name not in header]
-    if missing:
-        raise ValueError(f"{what} {path}: missing column {missing[0]!r} (the header must "
-                         f"hold {','.join(required)})")
-    unknown = [name for name in header if name not in allowed]
-    if unknown:
-        raise ValueError(f"{what} {path}: unknown column {shorten(unknown[0], 40)!r} (the "
-                         f"header holds {','.join(required)})")
+    problem = files.csv_header_problem(header, required=required, allowed=allowed)
+    if problem is not None:
+        name = problem.names[0]
+        raise ValueError(f"{what} {path}: " + {
+            "duplicated": f"column {name!r} appears more than once",
+            "missing": f"missing column {name!r} (the header must hold {','.join(required)})",
+            "unknown": f"unknown column {shorten(name, 40)!r} (the header holds "
+                       f"{','.join(required)})"}[problem.kind])
     rows = []
     try:
         for line, row in enumerate(reader, start=2):
@@ -112,7 +109,8 @@ def _read_csv(path, what, required, allowed):
     return {name: table[:, header.index(name)] for name in header}
 
 
-def _unit_quaternions(columns, what, path):
+def _unit_quaternions(columns: dict[str, np.ndarray], what: str,
+                      path: str | Path) -> np.ndarray:
     q = np.column_stack([columns[name] for name in ("qw", "qx", "qy", "qz")])
     norm = np.linalg.norm(q, axis=1)
     bad = np.flatnonzero(np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE)
@@ -123,7 +121,7 @@ def _unit_quaternions(columns, what, path):
     return q / norm[:, None]
 
 
-def read_measurements(path) -> calibration.Measurements:
+def read_measurements(path: str | Path) -> calibration.Measurements:
     """A measurement CSV (``MEASUREMENT_COLUMNS``); ValueError naming what is wrong."""
     what = "measurement file"
     columns = _read_csv(path, what, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS)
@@ -134,7 +132,7 @@ def read_measurements(path) -> calibration.Measurements:
         times=columns["t"])
 
 
-def read_poses(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def read_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(times, positions, quaternions) of a poses CSV (``POSE_COLUMNS``; reading columns, as
     in a measurement file, are allowed and ignored)."""
     what = "poses file"
@@ -143,25 +141,29 @@ def read_poses(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             _unit_quaternions(columns, what, path))
 
 
-def _csv_text(header, rows):
+def _csv_text(header: Sequence[str], rows: np.ndarray) -> str:
     lines = [",".join(header)]
     lines += [",".join(repr(float(v)) for v in row) for row in rows]
     return "\n".join(lines) + "\n"
 
 
-def write_poses(path, positions, quaternions, times=None) -> None:
+def write_poses(path: str | Path, positions: np.ndarray, quaternions: np.ndarray,
+                times: ArrayLike | None = None) -> None:
+    """A poses CSV (``POSE_COLUMNS``; times default 0, 1, 2, ...)."""
     times = np.arange(len(positions), dtype=float) if times is None else times
     files.write_text(path, _csv_text(POSE_COLUMNS, np.column_stack([times, positions,
                                                                      quaternions])))
 
 
-def write_measurements(path, measurements: calibration.Measurements) -> None:
+def write_measurements(path: str | Path, measurements: calibration.Measurements) -> None:
+    """A measurement CSV (``MEASUREMENT_COLUMNS``)."""
     files.write_text(path, _csv_text(MEASUREMENT_COLUMNS, np.column_stack([
         measurements.times, measurements.positions, measurements.quaternions,
         measurements.readings])))
 
 
-def load_geometry(path) -> GspGeometry:
+def load_geometry(path: str | Path | None) -> GspGeometry:
+    """The geometry YAML ``path`` (None: Table 1)."""
     return GspGeometry.from_yaml(path) if path else GspGeometry.default()
 
 
@@ -169,7 +171,8 @@ def load_geometry(path) -> GspGeometry:
 
 
 def check_measurements(measurements: calibration.Measurements, nominal: GspGeometry, *,
-                       holdout=DEFAULT_HOLDOUT, path="the measurements") -> None:
+                       holdout: float = DEFAULT_HOLDOUT,
+                       path: str = "the measurements") -> None:
     """Refuses, by name, measurements that cannot calibrate: too few poses for the
     identifiable parameters once ``holdout`` of them is set aside, poses all at one
     orientation, or readings the nominal geometry misses by more than
@@ -206,7 +209,7 @@ def check_measurements(measurements: calibration.Measurements, nominal: GspGeome
 def holdout_count(count: int, holdout: float) -> int:
     """How many of ``count`` poses validate: round(holdout x count), at least 1 if holdout > 0."""
     if not 0 <= holdout < 1:
-        raise ValueError(f"--holdout must be in [0, 1), got {holdout}")
+        raise ValueError(f"`holdout` must be in [0, 1), got {holdout}")
     return 0 if holdout == 0 else max(1, int(round(holdout * count)))
 
 
@@ -217,8 +220,9 @@ def split(count: int, holdout: float, seed: int) -> tuple[np.ndarray, np.ndarray
     return np.setdiff1d(np.arange(count), held), held
 
 
-def noise_model(geometry: GspGeometry, pose_std=None, orientation_std=None,
-                reading_std=None) -> calibration.NoiseModel | None:
+def noise_model(geometry: GspGeometry, pose_std: float | None = None,
+                orientation_std: float | None = None,
+                reading_std: float | None = None) -> calibration.NoiseModel | None:
     """The noise model of the options (None: none given, residuals weighed alike). The
     orientation error defaults to ``NoiseModel.default_orientation_std`` of the position's."""
     if pose_std is None and orientation_std is None and reading_std is None:
@@ -230,8 +234,8 @@ def noise_model(geometry: GspGeometry, pose_std=None, orientation_std=None,
                                       orientation_std=orientation_std or 0.0,
                                       reading_std=reading_std or 0.0)
     except ValueError:
-        raise ValueError("--orientation-std alone leaves some residual combination without "
-                         "noise: give --pose-std or --reading-std as well") from None
+        raise ValueError("`orientation_std` alone leaves some residual combination without "
+                         "noise: give `pose_std` or `reading_std` as well") from None
 
 
 # ---------------------------------------------------------------------------- the study
@@ -251,12 +255,12 @@ class CalibrationStudy:
     study_seconds: float
 
 
-def _rms(values):
+def _rms(values: ArrayLike) -> float:
     values = np.asarray(values, float)
     return float(np.sqrt(np.mean(values ** 2))) if values.size else float("nan")
 
 
-def _maximum(values):
+def _maximum(values: ArrayLike) -> float:
     values = np.asarray(values, float)
     return float(np.max(np.abs(values))) if values.size else float("nan")
 
@@ -265,7 +269,7 @@ def validate(result: calibration.Calibration, nominal: GspGeometry,
              held: calibration.Measurements) -> dict:
     """The held-out poses before (nominal) and after (calibrated): FK of their readings
     against their measured poses, and their leg residuals."""
-    out = {"poses": len(held)}
+    out: dict[str, Any] = {"poses": len(held)}
     if not len(held):
         return out
     for label, geometry, theta in (("before", nominal, result.nominal),
@@ -284,8 +288,8 @@ def validate(result: calibration.Calibration, nominal: GspGeometry,
     return out
 
 
-def predict(result: calibration.Calibration, workspace=None, poses=PREDICTION_POSES,
-            seed=0) -> dict:
+def predict(result: calibration.Calibration, workspace: Workspace | None = None,
+            poses: int = PREDICTION_POSES, seed: int = 0) -> dict:
     """The predicted pose error after calibration (standard deviation from the parameter
     covariance) and the nominal geometry's error (first order), over ``poses`` poses of the
     operating ``workspace`` (default ``Workspace()``, where the initializers are trained)."""
@@ -300,8 +304,9 @@ def predict(result: calibration.Calibration, workspace=None, poses=PREDICTION_PO
 
 
 def run_study(nominal: GspGeometry, measurements: calibration.Measurements, *,
-              noise=None, holdout=DEFAULT_HOLDOUT, seed=0,
-              tolerance=calibration.RELATIVE_SINGULAR_TOLERANCE) -> CalibrationStudy:
+              noise: calibration.NoiseModel | None = None, holdout: float = DEFAULT_HOLDOUT,
+              seed: int = 0, tolerance: float = calibration.RELATIVE_SINGULAR_TOLERANCE
+              ) -> CalibrationStudy:
     """Splits off the held-out poses, fits the rest (``calibration.calibrate``), validates on
     the held-out ones and predicts the pose error over the workspace."""
     start = time.perf_counter()
@@ -318,11 +323,11 @@ def run_study(nominal: GspGeometry, measurements: calibration.Measurements, *,
 # ---------------------------------------------------------------------------- outputs
 
 
-def _um(value):
+def _um(value: float) -> str:
     return f"{value * 1e6:.3f}"
 
 
-def _noise_text(noise):
+def _noise_text(noise: calibration.NoiseModel | None) -> str:
     if noise is None:
         return ("none given: every residual weighed alike; the covariance is scaled by the "
                 "residuals' own variance")
@@ -331,25 +336,38 @@ def _noise_text(noise):
             "the pose Jacobian")
 
 
-def format_report(study: CalibrationStudy, *, source="", nominal_source="Table 1") -> str:
+def format_report(study: CalibrationStudy, *, source: str = "",
+                  nominal_source: str = "Table 1") -> str:
     """report.md."""
-    r = study.result
-    found = r.identifiability
-    names = calibration.parameter_names()
-    identifiable = found.parameter_identifiable()
     lines = ["# Kinematic calibration", ""]
-    lines += [f"- measurements: {source} ({len(study.measurements)} poses: "
-              f"{len(study.fit_index)} fitted, {len(study.holdout_index)} held out)",
-              f"- nominal geometry: {nominal_source}",
-              f"- noise model: {_noise_text(r.noise)}",
-              f"- Levenberg-Marquardt: {'converged' if r.converged else 'DID NOT CONVERGE'} "
-              f"in {r.iterations} iterations ({study.fit_seconds * 1e3:.1f} ms)",
-              f"- variance factor s² = {r.variance_factor:.4g} with {r.degrees_of_freedom} "
-              "degrees of freedom" + (" (1 when the noise model is right)"
-                                      if r.noise is not None else " m² (RMS residual "
-                                      f"{np.sqrt(r.variance_factor) * 1e6:.3g} µm)"), ""]
-    lines += ["## Residuals (leg readings, µm)", "",
-              "| | fit RMS | fit max | held-out RMS | held-out max |", "|---|---|---|---|---|"]
+    lines += _report_header(study, source, nominal_source)
+    lines += _report_residuals(study)
+    lines += _report_identifiability(study)
+    lines += _report_prediction(study)
+    lines += _report_parameters(study)
+    return "\n".join(lines) + "\n"
+
+
+def _report_header(study: CalibrationStudy, source: str, nominal_source: str) -> list[str]:
+    """report.md's list: the files, the noise model, the fit."""
+    r = study.result
+    return [f"- measurements: {source} ({len(study.measurements)} poses: "
+            f"{len(study.fit_index)} fitted, {len(study.holdout_index)} held out)",
+            f"- nominal geometry: {nominal_source}",
+            f"- noise model: {_noise_text(r.noise)}",
+            f"- Levenberg-Marquardt: {'converged' if r.converged else 'DID NOT CONVERGE'} "
+            f"in {r.iterations} iterations ({study.fit_seconds * 1e3:.1f} ms)",
+            f"- variance factor s² = {r.variance_factor:.4g} with {r.degrees_of_freedom} "
+            "degrees of freedom" + (" (1 when the noise model is right)"
+                                    if r.noise is not None else " m² (RMS residual "
+                                    f"{np.sqrt(r.variance_factor) * 1e6:.3g} µm)"), ""]
+
+
+def _report_residuals(study: CalibrationStudy) -> list[str]:
+    """report.md's residuals before and after, and the held-out validation."""
+    r = study.result
+    lines = ["## Residuals (leg readings, µm)", "",
+             "| | fit RMS | fit max | held-out RMS | held-out max |", "|---|---|---|---|---|"]
     v = study.validation
     for label, residual in (("before (nominal)", r.residuals_before),
                             ("after", r.residuals_after)):
@@ -371,14 +389,20 @@ def format_report(study: CalibrationStudy, *, source="", nominal_source="Table 1
                          f"{_um(row['position_max_m'])} | {_um(row['orientation_rms_rad'])} | "
                          f"{_um(row['orientation_max_rad'])} | {row['fk_failures']} |")
     else:
-        lines.append("No pose held out (--holdout 0).")
-    lines += ["", "## Identifiability", "",
-              f"SVD of the identification Jacobian at the solution (m per m, {len(study.fit_index)}"
-              f" poses): {found.rank} of 42 parameter combinations identifiable (singular value "
-              f"at least {found.tolerance:g} of the largest); condition number "
-              f"{found.condition_number:.4g} (identifiable part "
-              f"{found.identifiable_condition_number:.4g}); observability index O1 = "
-              f"{found.observability_index:.4g} (Borm & Menq).", ""]
+        lines.append("No pose held out (holdout 0).")
+    return lines
+
+
+def _report_identifiability(study: CalibrationStudy) -> list[str]:
+    """report.md's identifiability: the SVD, the unidentifiable and the weakest directions."""
+    found = study.result.identifiability
+    lines = ["", "## Identifiability", "",
+             f"SVD of the identification Jacobian at the solution (m per m, {len(study.fit_index)}"
+             f" poses): {found.rank} of 42 parameter combinations identifiable (singular value "
+             f"at least {found.tolerance:g} of the largest); condition number "
+             f"{found.condition_number:.4g} (identifiable part "
+             f"{found.identifiable_condition_number:.4g}); observability index O1 = "
+             f"{found.observability_index:.4g} (Borm & Menq).", ""]
     if found.unidentifiable:
         lines += ["Unidentifiable directions (kept at their nominal values, not fitted):", ""]
         lines += [f"- {d.sentence}: relative singular value {d.relative_singular_value:.2e}"
@@ -390,41 +414,52 @@ def format_report(study: CalibrationStudy, *, source="", nominal_source="Table 1
               "| combination | relative singular value | std (µm) |", "|---|---|---|"]
     lines += [f"| {d.sentence} | {d.relative_singular_value:.2e} | "
               f"{_um(d.standard_deviation)} |" for d in found.weakest]
+    return lines
+
+
+def _report_prediction(study: CalibrationStudy) -> list[str]:
+    """report.md's predicted pose error over the operating workspace."""
     p = study.prediction
     w = p["workspace"]
-    lines += ["", "## Predicted pose error over the workspace", "",
-              f"Over {p['poses']} poses of the operating workspace (±{w['translation_xy']:g} m "
-              f"in x, y, ±{w['translation_z']:g} m in z, ±{w['rotation_deg']:g}°), first order "
-              "in the parameters:", "",
-              "| | position RMS (µm) | position max (µm) | orientation RMS (µrad) | "
-              "orientation max (µrad) |", "|---|---|---|---|---|",
-              f"| nominal geometry's error | {_um(p['position_error_before_m_rms'])} | "
-              f"{_um(p['position_error_before_m_max'])} | "
-              f"{_um(p['orientation_error_before_rad_rms'])} | "
-              f"{_um(p['orientation_error_before_rad_max'])} |",
-              f"| after calibration (std) | {_um(p['position_std_after_m_rms'])} | "
-              f"{_um(p['position_std_after_m_max'])} | "
-              f"{_um(p['orientation_std_after_rad_rms'])} | "
-              f"{_um(p['orientation_std_after_rad_max'])} |", "",
-              "The standard deviation leaves out the unidentifiable directions (if any), kept "
-              "at nominal: over the measured poses they barely change the readings, but where "
-              "the workspace reaches beyond those poses their error (up to the drawing's "
-              "tolerance) adds to it.", ""]
-    lines += ["## Parameters", "",
-              "Joint centres: base points in B, platform points in P; leg offsets: true length "
-              "= reading + offset. Standard deviations from the residuals (for a parameter "
-              "marked partly: of its identifiable part, the unidentifiable directions held "
-              "at nominal).", "",
-              "| parameter | nominal (m) | calibrated (m) | change (µm) | std (µm) | "
-              "identifiable |", "|---|---|---|---|---|---|"]
-    for j, name in enumerate(names):
+    return ["", "## Predicted pose error over the workspace", "",
+            f"Over {p['poses']} poses of the operating workspace (±{w['translation_xy']:g} m "
+            f"in x, y, ±{w['translation_z']:g} m in z, ±{w['rotation_deg']:g}°), first order "
+            "in the parameters:", "",
+            "| | position RMS (µm) | position max (µm) | orientation RMS (µrad) | "
+            "orientation max (µrad) |", "|---|---|---|---|---|",
+            f"| nominal geometry's error | {_um(p['position_error_before_m_rms'])} | "
+            f"{_um(p['position_error_before_m_max'])} | "
+            f"{_um(p['orientation_error_before_rad_rms'])} | "
+            f"{_um(p['orientation_error_before_rad_max'])} |",
+            f"| after calibration (std) | {_um(p['position_std_after_m_rms'])} | "
+            f"{_um(p['position_std_after_m_max'])} | "
+            f"{_um(p['orientation_std_after_rad_rms'])} | "
+            f"{_um(p['orientation_std_after_rad_max'])} |", "",
+            "The standard deviation leaves out the unidentifiable directions (if any), kept "
+            "at nominal: over the measured poses they barely change the readings, but where "
+            "the workspace reaches beyond those poses their error (up to the drawing's "
+            "tolerance) adds to it.", ""]
+
+
+def _report_parameters(study: CalibrationStudy) -> list[str]:
+    """report.md's table of the 42 parameters."""
+    r = study.result
+    identifiable = r.identifiability.parameter_identifiable()
+    lines = ["## Parameters", "",
+             "Joint centres: base points in B, platform points in P; leg offsets: true length "
+             "= reading + offset. Standard deviations from the residuals (for a parameter "
+             "marked partly: of its identifiable part, the unidentifiable directions held "
+             "at nominal).", "",
+             "| parameter | nominal (m) | calibrated (m) | change (µm) | std (µm) | "
+             "identifiable |", "|---|---|---|---|---|---|"]
+    for j, name in enumerate(calibration.parameter_names()):
         lines.append(f"| {name} | {r.nominal[j]:.7f} | {r.theta[j]:.9f} | "
                      f"{r.change[j] * 1e6:+.3f} | {_um(r.standard_deviations[j])} | "
                      f"{'yes' if identifiable[j] else 'partly (see above)'} |")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
-def calibrated_yaml(study: CalibrationStudy, source="") -> str:
+def calibrated_yaml(study: CalibrationStudy, source: str = "") -> str:
     """calibrated.yaml: the geometry schema, readable by GspGeometry.from_yaml."""
     header = (f"# Calibrated by gsp-drake calibrate from {source} "
               f"({len(study.fit_index)} poses fitted); see report.md beside it.\n"
@@ -433,7 +468,7 @@ def calibrated_yaml(study: CalibrationStudy, source="") -> str:
                                    default_flow_style=None, width=100)
 
 
-def plot_study(study: CalibrationStudy, path) -> None:
+def plot_study(study: CalibrationStudy, path: str | Path) -> None:
     """calibration.png: residuals per pose, parameter changes with 2σ bars, the singular
     values, the held-out pose errors."""
     import matplotlib
@@ -500,8 +535,9 @@ def plot_study(study: CalibrationStudy, path) -> None:
     plt.close(fig)
 
 
-def write_outputs(study: CalibrationStudy, out, *, source="",
-                  nominal_source="Table 1") -> Path:
+def write_outputs(study: CalibrationStudy, out: str | Path, *, source: str = "",
+                  nominal_source: str = "Table 1") -> Path:
+    """calibrated.yaml, report.md and calibration.png in ``out``; returns the folder."""
     out = Path(out)
     files.write_text(out / "calibrated.yaml", calibrated_yaml(study, source))
     files.write_text(out / "report.md", format_report(study, source=source,
@@ -510,253 +546,140 @@ def write_outputs(study: CalibrationStudy, out, *, source="",
     return out
 
 
-# ---------------------------------------------------------------------------- the command
+# ---------------------------------------------------------------------------- the entry points
+
+
+def _check_seed(seed: int) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"`seed` must be a non-negative integer, got {seed!r}")
+
+
+def calibrate_measurements(measurements: str | Path, *, out: str | Path,
+                           geometry: str | Path | None = None, pose_std: float | None = None,
+                           orientation_std: float | None = None,
+                           reading_std: float | None = None, holdout: float = DEFAULT_HOLDOUT,
+                           seed: int = 0,
+                           tolerance: float = calibration.RELATIVE_SINGULAR_TOLERANCE
+                           ) -> CalibrationStudy:
+    """``gsp-drake calibrate MEASUREMENTS.csv``: the measurement file fitted against the
+    nominal ``geometry`` (a YAML file; default Table 1) with the noise model of the three
+    standard deviations (``noise_model``), ``holdout`` of the poses held out (drawn with
+    ``seed``) and ``tolerance`` the relative singular value below which a direction is
+    unidentifiable; writes calibrated.yaml, report.md and calibration.png in ``out``.
+    Everything is checked first (``InputError``); a fit that gives no valid platform, or
+    does not converge, ends in ``RunFailedError`` with nothing written."""
+    with refusing():
+        nominal = load_geometry(geometry)
+        measured = read_measurements(measurements)
+        noise = noise_model(nominal, pose_std, orientation_std, reading_std)
+        check_measurements(measured, nominal, holdout=holdout, path=str(measurements))
+        _check_seed(seed)
+        if not 0 < tolerance < 1:
+            raise ValueError(f"`tolerance` must be in (0, 1), got {tolerance}")
+        files.writable_folder(out, "`out`")
+    try:
+        study = run_study(nominal, measured, noise=noise, holdout=holdout, seed=seed,
+                          tolerance=tolerance)
+    except calibration.IdentifiedGeometryError as error:
+        raise RunFailedError(f"{shorten(str(error), 1000)}; nothing written") from None
+    r = study.result
+    if not r.converged:
+        raise RunFailedError(f"Levenberg-Marquardt did not converge in {r.iterations} "
+                             "iterations; nothing written")
+    write_outputs(study, out, source=str(measurements),
+                  nominal_source=str(geometry) if geometry else "Table 1")
+    return study
+
+
+def summary_text(study: CalibrationStudy, out: str | Path) -> str:
+    """The lines ``gsp-drake calibrate`` ends with: the fit, what it could not identify, the
+    held-out validation and the files in ``out``."""
+    out = Path(out)
+    r = study.result
+    found = r.identifiability
+    lines = [f"calibrated {len(study.fit_index)} poses in {study.fit_seconds * 1e3:.1f} ms: "
+             f"{found.rank}/42 identifiable, condition number {found.condition_number:.4g}, "
+             f"O1 {found.observability_index:.4g}; RMS residual "
+             f"{_rms(r.residuals_before) * 1e6:.4g} -> {_rms(r.residuals_after) * 1e6:.4g} µm"]
+    lines += [f"  unidentifiable (kept at nominal): {direction.sentence}"
+              for direction in found.unidentifiable]
+    v = study.validation
+    if v["poses"]:
+        lines.append(f"held-out ({v['poses']} poses): FK position error RMS "
+                     f"{v['before']['position_rms_m'] * 1e6:.4g} -> "
+                     f"{v['after']['position_rms_m'] * 1e6:.4g} µm")
+    lines.append(f"wrote {out / 'calibrated.yaml'}, {out / 'report.md'}, "
+                 f"{out / 'calibration.png'}")
+    return "\n".join(lines)
+
+
+def write_pose_plan(out: str | Path, *, poses: int, geometry: str | Path | None = None,
+                    seed: int = 0, candidates: int = calibration.PLAN_CANDIDATES,
+                    translation: float = calibration.PLAN_TRANSLATION,
+                    rotation_deg: float = calibration.PLAN_ROTATION_DEG
+                    ) -> calibration.PosePlan:
+    """``gsp-drake calibrate plan``: ``poses`` reachable poses of maximal observability, of
+    ``candidates`` drawn (with ``seed``) within ± ``translation`` of home on each axis and
+    ± ``rotation_deg`` in roll, pitch and yaw, written to the poses CSV ``out``. Everything is
+    checked first, the candidates' draw included (``InputError``: a box the joint limits
+    leave no pose of is refused)."""
+    with refusing():
+        nominal = load_geometry(geometry)
+        if poses < MIN_FIT_POSES:
+            raise ValueError(f"`poses` must be at least {MIN_FIT_POSES} (7 parameters per leg "
+                             f"and residuals to spare), got {poses}")
+        if poses > MAX_PLAN_POSES or candidates > MAX_CANDIDATES:
+            raise ValueError(f"`poses` {poses} / `candidates` {candidates}: at most "
+                             f"{MAX_PLAN_POSES} poses of {MAX_CANDIDATES} candidates are "
+                             "planned")
+        if candidates < poses:
+            raise ValueError(f"`candidates` ({candidates}) must be at least `poses` "
+                             f"({poses})")
+        _check_seed(seed)
+        files.writable_folder(Path(out).parent, "`out`'s folder")
+        try:
+            positions, quaternions = calibration.candidate_poses(
+                nominal, candidates, np.random.default_rng(seed), translation=translation,
+                rotation_deg=rotation_deg)
+        except ValueError as error:
+            raise ValueError(f"`translation` {translation:g} / `rotation_deg` "
+                             f"{rotation_deg:g}: {error}") from None
+    plan = calibration.choose_poses(nominal, poses, positions, quaternions)
+    write_poses(out, plan.positions, plan.quaternions)
+    return plan
 
 
 @dataclasses.dataclass
-class _CalibrateJob:
-    nominal: GspGeometry
+class SimulatedMeasurements:
+    """``write_simulated_measurements``'s file: its measurements, the noise added (None:
+    none) and the seed it was drawn with."""
+
     measurements: calibration.Measurements
     noise: calibration.NoiseModel | None
-    args: argparse.Namespace
+    seed: int
 
 
-def check_calibrate(args) -> _CalibrateJob:
-    """Every check of ``gsp-drake calibrate MEASUREMENTS.csv`` (ValueError naming what)."""
-    nominal = load_geometry(args.geometry)
-    measurements = read_measurements(args.measurements)
-    noise = noise_model(nominal, args.pose_std, args.orientation_std, args.reading_std)
-    check_measurements(measurements, nominal, holdout=args.holdout, path=args.measurements)
-    if not 0 < args.tolerance < 1:
-        raise ValueError(f"--tolerance must be in (0, 1), got {args.tolerance}")
-    files.writable_folder(args.out)
-    return _CalibrateJob(nominal, measurements, noise, args)
-
-
-def run_calibrate(job: _CalibrateJob) -> None:
-    args = job.args
-    try:
-        study = run_study(job.nominal, job.measurements, noise=job.noise,
-                          holdout=args.holdout, seed=args.seed, tolerance=args.tolerance)
-    except calibration.IdentifiedGeometryError as error:
-        print(f"gsp-drake: calibrate: {shorten(str(error), 1000)}; nothing written",
-              file=sys.stderr)
-        raise SystemExit(1) from None
-    r = study.result
-    if not r.converged:
-        print(f"gsp-drake: calibrate: Levenberg-Marquardt did not converge in {r.iterations} "
-              "iterations; nothing written", file=sys.stderr)
-        raise SystemExit(1)
-    out = write_outputs(study, args.out, source=args.measurements,
-                        nominal_source=args.geometry or "Table 1")
-    found = r.identifiability
-    print(f"calibrated {len(study.fit_index)} poses in {study.fit_seconds * 1e3:.1f} ms: "
-          f"{found.rank}/42 identifiable, condition number {found.condition_number:.4g}, "
-          f"O1 {found.observability_index:.4g}; RMS residual "
-          f"{_rms(r.residuals_before) * 1e6:.4g} -> {_rms(r.residuals_after) * 1e6:.4g} µm")
-    for direction in found.unidentifiable:
-        print(f"  unidentifiable (kept at nominal): {direction.sentence}")
-    v = study.validation
-    if v["poses"]:
-        print(f"held-out ({v['poses']} poses): FK position error RMS "
-              f"{v['before']['position_rms_m'] * 1e6:.4g} -> "
-              f"{v['after']['position_rms_m'] * 1e6:.4g} µm")
-    print(f"wrote {out / 'calibrated.yaml'}, {out / 'report.md'}, {out / 'calibration.png'}")
-
-
-def check_plan(args):
-    """Every check of ``gsp-drake calibrate plan``, the candidate poses' draw included (a box
-    the joint limits leave no pose of is refused here)."""
-    geometry = load_geometry(args.geometry)
-    if args.poses < MIN_FIT_POSES:
-        raise ValueError(f"--poses must be at least {MIN_FIT_POSES} (7 parameters per leg "
-                         f"and residuals to spare), got {args.poses}")
-    if args.poses > MAX_PLAN_POSES or args.candidates > MAX_CANDIDATES:
-        raise ValueError(f"--poses {args.poses} / --candidates {args.candidates}: at most "
-                         f"{MAX_PLAN_POSES} poses of {MAX_CANDIDATES} candidates are planned")
-    if args.candidates < args.poses:
-        raise ValueError(f"--candidates ({args.candidates}) must be at least --poses "
-                         f"({args.poses})")
-    files.writable_folder(Path(args.out).parent, "--out's folder")
-    start = time.perf_counter()
-    try:
-        candidates = calibration.candidate_poses(
-            geometry, args.candidates, np.random.default_rng(args.seed),
-            translation=args.translation, rotation_deg=args.rotation_deg)
-    except ValueError as error:
-        raise ValueError(f"--translation {args.translation:g} / --rotation-deg "
-                         f"{args.rotation_deg:g}: {error}") from None
-    return geometry, candidates, start, args
-
-
-def run_plan(job) -> None:
-    geometry, (positions, quaternions), start, args = job
-    plan = calibration.choose_poses(geometry, args.poses, positions, quaternions)
-    write_poses(args.out, plan.positions, plan.quaternions)
-    print(f"planned {args.poses} poses of {plan.candidates} reachable candidates in "
-          f"{time.perf_counter() - start:.2f} s: observability index O1 "
-          f"{plan.observability_index:.4g}, condition number {plan.condition_number:.4g}")
-    print(f"wrote {args.out}")
-
-
-def check_simulate(args):
-    truth = load_geometry(args.truth)
-    times, positions, quaternions = read_poses(args.poses)
-    noise = noise_model(truth, args.pose_std, args.orientation_std, args.reading_std)
-    try:
-        calibration.simulate_measurements(truth, positions, quaternions)  # stroke check
-    except ValueError as error:
-        raise ValueError(f"--poses {args.poses}: {error}") from None
-    files.writable_folder(Path(args.out).parent, "--out's folder")
-    return truth, times, positions, quaternions, noise, args
-
-
-def run_simulate(job) -> None:
-    truth, times, positions, quaternions, noise, args = job
+def write_simulated_measurements(out: str | Path, *, truth: str | Path, poses: str | Path,
+                                 pose_std: float | None = None,
+                                 orientation_std: float | None = None,
+                                 reading_std: float | None = None,
+                                 seed: int = 0) -> SimulatedMeasurements:
+    """``gsp-drake calibrate simulate``: the measurement file ``out`` a known platform
+    (``truth``, a geometry YAML) gives at the poses of the poses CSV ``poses``, with the noise
+    of the three standard deviations (drawn with ``seed``). Everything is checked first
+    (``InputError``: a pose beyond the truth's stroke too)."""
+    with refusing():
+        platform = load_geometry(truth)
+        times, positions, quaternions = read_poses(poses)
+        noise = noise_model(platform, pose_std, orientation_std, reading_std)
+        _check_seed(seed)
+        try:
+            calibration.simulate_measurements(platform, positions, quaternions)  # the stroke
+        except ValueError as error:
+            raise ValueError(f"`poses` {poses}: {error}") from None
+        files.writable_folder(Path(out).parent, "`out`'s folder")
     measured = calibration.simulate_measurements(
-        truth, positions, quaternions, noise=noise, rng=np.random.default_rng(args.seed),
+        platform, positions, quaternions, noise=noise, rng=np.random.default_rng(seed),
         times=times)
-    write_measurements(args.out, measured)
-    errors = "no noise" if noise is None else (
-        f"noise: position {noise.position_std:g} m, orientation {noise.orientation_std:.3g} "
-        f"rad per axis, readings {noise.reading_std:g} m (seed {args.seed})")
-    print(f"wrote {args.out}: {len(measured)} poses of the platform {args.truth}, {errors}")
-
-
-@contextlib.contextmanager
-def _own_refusals():
-    """Without the CLI's refusals: a ValueError is one line and exit status 2, as the CLI's."""
-    try:
-        yield
-    except ValueError as error:
-        print(f"gsp-drake: error: {shorten(str(error), 1000)}", file=sys.stderr)
-        raise SystemExit(2) from None
-
-
-def _handler(check, run, refusals):
-    def handle(args):
-        with refusals():
-            job = check(args)
-        run(job)
-    return handle
-
-
-class _CommandOrFile(argparse._SubParsersAction):
-    """Sub-commands whose first word may instead be the measurement file: a first word that
-    names no sub-command goes, with the rest, to the ``fit`` sub-command. (A file named like
-    a sub-command: ``gsp-drake calibrate fit plan ...`` or ``./plan``.)"""
-
-    class _AnyWord(collections.abc.Mapping):
-        """The sub-commands as argparse's choices, letting its choice check pass any word."""
-
-        def __init__(self, names):
-            self._names = names
-
-        def __getitem__(self, name):
-            return self._names[name]
-
-        def __iter__(self):
-            return iter(self._names)
-
-        def __len__(self):
-            return len(self._names)
-
-        def __contains__(self, name):
-            return isinstance(name, str)
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.choices = self._AnyWord(self._name_parser_map)
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        if values and values[0] not in self._name_parser_map:
-            values = [FIT_COMMAND, *values]
-        super().__call__(parser, namespace, values, option_string)
-
-
-def _seed(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text}") \
-            from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text}")
-    return value
-
-
-def _fraction(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number in [0, 1), got {text}") from None
-    if not 0 <= value < 1:
-        raise argparse.ArgumentTypeError(f"must be a number in [0, 1), got {text}")
-    return value
-
-
-def _noise_options(parser, positive_float):
-    parser.add_argument("--pose-std", type=positive_float, default=None, metavar="M",
-                        help="the instrument's position error, m per axis")
-    parser.add_argument("--orientation-std", type=positive_float, default=None,
-                        metavar="RAD", help="its orientation error, rad per axis (default: "
-                        "--pose-std / the platform joints' RMS radius)")
-    parser.add_argument("--reading-std", type=positive_float, default=None, metavar="M",
-                        help="each leg reading's error, m")
-
-
-def add_calibrate_parser(subparsers, positive_float, positive_int, *,
-                         refusals=None) -> argparse.ArgumentParser:
-    """Adds ``calibrate`` to the CLI's sub-commands: ``calibrate MEASUREMENTS.csv --out DIR``
-    (also ``calibrate fit ...``), ``calibrate plan`` and ``calibrate simulate``. Each sets
-    ``run`` to a handler that checks everything inside ``refusals()`` (the CLI's: a ValueError
-    there is a one-line refusal, exit 2; default an equivalent of its own) and then runs."""
-    refusals = refusals or _own_refusals
-    calibrate = subparsers.add_parser(
-        "calibrate", help="kinematic calibration from measured poses and leg readings",
-        description="gsp-drake calibrate MEASUREMENTS.csv --out DIR [options] | calibrate "
-        "plan --poses N --out poses.csv | calibrate simulate --truth TRUE.yaml --poses "
-        "poses.csv --out MEAS.csv")
-    commands = calibrate.add_subparsers(dest="calibrate_command", required=True,
-                                        action=_CommandOrFile,
-                                        metavar="MEASUREMENTS.csv | plan | simulate")
-    fit = commands.add_parser(FIT_COMMAND, prog=calibrate.prog,
-                              help="identify the geometry from a measurement file "
-                              "(the default: 'calibrate MEASUREMENTS.csv ...')")
-    fit.add_argument("measurements", metavar="MEASUREMENTS.csv",
-                     help="header t,x,y,z,qw,qx,qy,qz,r1,...,r6 (pose of P in B, SI)")
-    fit.add_argument("--out", required=True, metavar="DIR")
-    fit.add_argument("--geometry", default=None, metavar="NOMINAL.yaml",
-                     help="the nominal geometry (default: Table 1)")
-    _noise_options(fit, positive_float)
-    fit.add_argument("--holdout", type=_fraction, default=DEFAULT_HOLDOUT, metavar="SHARE",
-                     help="share of the poses held out to validate (default 0.2)")
-    fit.add_argument("--seed", type=_seed, default=0, help="of the held-out draw")
-    fit.add_argument("--tolerance", type=positive_float,
-                     default=calibration.RELATIVE_SINGULAR_TOLERANCE,
-                     help="relative singular value below which a direction is unidentifiable")
-    fit.set_defaults(run=_handler(check_calibrate, run_calibrate, refusals))
-    plan = commands.add_parser("plan", help="plan N reachable poses of maximal "
-                               "observability")
-    plan.add_argument("--poses", type=positive_int, required=True, metavar="N")
-    plan.add_argument("--out", required=True, metavar="poses.csv")
-    plan.add_argument("--geometry", default=None, metavar="FILE",
-                      help="the nominal geometry (default: Table 1)")
-    plan.add_argument("--seed", type=_seed, default=0, help="of the candidate poses")
-    plan.add_argument("--candidates", type=positive_int, default=calibration.PLAN_CANDIDATES,
-                      help="reachable candidate poses to choose from")
-    plan.add_argument("--translation", type=positive_float,
-                      default=calibration.PLAN_TRANSLATION, metavar="M",
-                      help="candidates within ± this of home on each axis")
-    plan.add_argument("--rotation-deg", type=positive_float,
-                      default=calibration.PLAN_ROTATION_DEG, metavar="DEG",
-                      help="candidates' roll, pitch and yaw within ± this")
-    plan.set_defaults(run=_handler(check_plan, run_plan, refusals))
-    simulate = commands.add_parser("simulate", help="a measurement file of a known platform")
-    simulate.add_argument("--truth", required=True, metavar="TRUE.yaml")
-    simulate.add_argument("--poses", required=True, metavar="poses.csv")
-    simulate.add_argument("--out", required=True, metavar="MEAS.csv")
-    _noise_options(simulate, positive_float)
-    simulate.add_argument("--seed", type=_seed, default=0, help="of the noise")
-    simulate.set_defaults(run=_handler(check_simulate, run_simulate, refusals))
-    return calibrate
+    write_measurements(out, measured)
+    return SimulatedMeasurements(measured, noise, seed)

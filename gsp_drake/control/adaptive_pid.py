@@ -2,9 +2,10 @@
 the gradient (MIT) rule)."""
 
 import dataclasses
+from typing import cast
 
 import numpy as np
-from pydrake.systems.framework import Context
+from pydrake.systems.framework import Context, DiscreteValues
 
 from gsp_drake.control.base import (
     ControllerParameters,
@@ -57,16 +58,16 @@ class AdaptivePidController(PeriodicLegController):
     uses_model = False
 
     def __init__(self, parameters: AdaptivePidParameters | None = None,
-                 period: float | None = None):
-        super().__init__(parameters or AdaptivePidParameters())
-        p = self.parameters
+                 period: float | None = None) -> None:
+        p = parameters or AdaptivePidParameters()
+        super().__init__(p)
         self._declare_periodic_state(self._initial_state(np.array([p.kp, p.ki, p.kd])), period)
 
     @staticmethod
-    def _initial_state(gains):
+    def _initial_state(gains: np.ndarray) -> np.ndarray:
         return np.concatenate([np.zeros(6), np.repeat(gains, 6)])
 
-    def _initialize(self, context, discrete_state):
+    def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
         p, slot = self.parameter_vector(context), self.slots
         gains = np.array([p[slot["kp"]], p[slot["ki"]], p[slot["kd"]]])
         discrete_state.get_mutable_vector(self._state).SetFromVector(self._initial_state(gains))
@@ -76,11 +77,11 @@ class AdaptivePidController(PeriodicLegController):
         integral, kp, ki, kd = x[:6], x[6:12], x[12:18], x[18:]
         return -(kp * e1 + ki * integral + kd * e2)
 
-    def _update(self, context, discrete_state):
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         e1, e2 = self.errors(context)
         p, slot = self.parameter_vector(context), self.slots
         gamma_p, gamma_i, gamma_d = p[slot["gamma_p"]], p[slot["gamma_i"]], p[slot["gamma_d"]]
-        h = self.period
+        h = cast(float, self.period)  # declared before the first update
         x = context.get_discrete_state(self._state).get_value()
         integral = x[:6]
         new = x.copy()

@@ -13,10 +13,12 @@ super-twisting algorithm itself: A. Levant, International Journal of Control 58(
 
 import dataclasses
 import math
+from typing import cast
 
 import numpy as np
 from numba import njit
-from pydrake.systems.framework import Context
+from numpy.typing import ArrayLike
+from pydrake.systems.framework import Context, DiscreteValues
 
 from gsp_drake.control.base import (
     ControllerParameters,
@@ -76,12 +78,14 @@ class AdaptiveSmcParameters(ControllerParameters):
 
 
 @njit(cache=True)
-def _sign(x):
+def _sign(x: float) -> float:
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
 @njit(cache=True)
-def adaptive_smc_forces(e1, e2, A0, bias, r_ddot_g, state, parameters, index):
+def adaptive_smc_forces(e1: np.ndarray, e2: np.ndarray, A0: np.ndarray, bias: np.ndarray,
+                        r_ddot_g: np.ndarray, state: np.ndarray, parameters: np.ndarray,
+                        index: np.ndarray) -> np.ndarray:
     """f = A0 (r̈_g - c e2 - α |s|^½ sign s + w) + B0ṙ + C0 (``bias`` = B0ṙ + C0), compiled;
     ``state`` = (w, α), six each; ``index`` the places of ``LAW_PARAMETERS``."""
     c = parameters[index[I_C]]
@@ -93,7 +97,8 @@ def adaptive_smc_forces(e1, e2, A0, bias, r_ddot_g, state, parameters, index):
 
 
 @njit(cache=True)
-def adaptive_smc_update(e1, e2, state, parameters, index, period):
+def adaptive_smc_update(e1: np.ndarray, e2: np.ndarray, state: np.ndarray, parameters: np.ndarray,
+                        index: np.ndarray, period: float) -> np.ndarray:
     """(w, α) after one period, forward Euler: ẇ = -2εα sign(s), α̇ = rate sign(|s| - band),
     α held in [floor, ceiling]."""
     c, rate = parameters[index[I_C]], parameters[index[I_RATE]]
@@ -147,14 +152,15 @@ class AdaptiveSmcController(PeriodicLegController):
     color = "tab:pink"
 
     def __init__(self, parameters: AdaptiveSmcParameters | None = None,
-                 period: float | None = None):
-        super().__init__(parameters or AdaptiveSmcParameters())
-        self._index = type(self.parameters).slot_index(*LAW_PARAMETERS)
-        self._declare_periodic_state(self._initial_state(float(self.parameters.initial_gain)),
+                 period: float | None = None) -> None:
+        p = parameters or AdaptiveSmcParameters()
+        super().__init__(p)
+        self._index = type(p).slot_index(*LAW_PARAMETERS)
+        self._declare_periodic_state(self._initial_state(float(p.initial_gain)),
                                      period)
 
     @staticmethod
-    def _initial_state(gain):
+    def _initial_state(gain: ArrayLike) -> np.ndarray:
         return np.concatenate([np.zeros(6), np.full(6, gain)])
 
     def integral(self, context: Context) -> np.ndarray:
@@ -179,7 +185,7 @@ class AdaptiveSmcController(PeriodicLegController):
         """
         return context.get_discrete_state(self._state).get_value()[6:]
 
-    def _initialize(self, context, discrete_state):
+    def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
         gain = self.parameter_vector(context)[self.slots["initial_gain"]]
         discrete_state.get_mutable_vector(self._state).SetFromVector(self._initial_state(gain))
 
@@ -190,8 +196,9 @@ class AdaptiveSmcController(PeriodicLegController):
                                    context.get_discrete_state(self._state).get_value(),
                                    self.parameter_vector(context), self._index)
 
-    def _update(self, context, discrete_state):
-        e1, e2 = self.next_errors(context, self.period)
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        period = cast(float, self.period)  # declared before the first update
+        e1, e2 = self.next_errors(context, period)
         discrete_state.get_mutable_vector(self._state).SetFromVector(adaptive_smc_update(
             e1, e2, context.get_discrete_state(self._state).get_value(),
-            self.parameter_vector(context), self._index, self.period))
+            self.parameter_vector(context), self._index, period))

@@ -8,19 +8,29 @@ Errors: e1 = r - r_g, e2 = ṙ - ṙ_g. Forces f (N) extend the legs when positi
 import dataclasses
 import math
 import types
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteStateIndex,
+    DiscreteValues,
+    EventStatus,
+    LeafSystem,
+)
 
 from gsp_drake.errors import ControllerFailure, DivergenceError, described, shorten
 from gsp_drake.model.dynamics import LegSpaceTerms
 
 
 @njit(cache=True)
-def next_sample_errors(r, r_dot, r_g, r_dot_g, r_ddot_g, period):
+def next_sample_errors(r: np.ndarray, r_dot: np.ndarray, r_g: np.ndarray, r_dot_g: np.ndarray,
+                       r_ddot_g: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
     """(e1, e2) of the legs ``r``, ``r_dot`` against the desired sample advanced by ``period``
     (its Taylor polynomial), compiled: ``LegController.next_errors``."""
     half_h2 = 0.5 * period * period
@@ -32,17 +42,17 @@ def next_sample_errors(r, r_dot, r_g, r_dot_g, r_ddot_g, period):
     return e1, e2
 
 
-def per_leg(default):
+def per_leg(default: Any) -> Any:
     """A controller parameter with one value per leg (a number is given to all six)."""
     return dataclasses.field(default=default, metadata={"per_leg": True})
 
 
-def fixed(default):
+def fixed(default: Any) -> Any:
     """A controller setting fixed when the controller is built (not a Context parameter)."""
     return dataclasses.field(default=default, metadata={"fixed": True})
 
 
-def as_numbers(name, value):
+def as_numbers(name: str, value: Any) -> np.ndarray:
     """``value`` as a float array; ValueError naming ``name`` for text, None or booleans
     (``True`` is not a gain)."""
     flat = value if isinstance(value, (list, tuple, np.ndarray)) else [value]
@@ -54,14 +64,16 @@ def as_numbers(name, value):
         raise ValueError(f"{name} must be a number, got {shorten(value)}") from None
 
 
-def check_nonnegative(**values):
+def check_nonnegative(**values: Any) -> None:
+    """ValueError naming the first of ``values`` (name=value) that is not finite and >= 0."""
     for name, value in values.items():
         value = as_numbers(name, value)
         if not np.all(np.isfinite(value)) or np.any(value < 0):
             raise ValueError(f"{name} must be finite and >= 0, got {value}")
 
 
-def check_positive(**values):
+def check_positive(**values: Any) -> None:
+    """ValueError naming the first of ``values`` (name=value) that is not finite and > 0."""
     for name, value in values.items():
         value = as_numbers(name, value)
         if not np.all(np.isfinite(value)) or np.any(value <= 0):
@@ -78,6 +90,10 @@ class ControllerParameters:
     its place in the vector, derived from the fields once per class, so a field added anywhere
     moves no other parameter; ``slot_index`` gives a compiled kernel the places it needs."""
 
+    # What a subclass's @dataclass sets: the type checker then takes every subclass for a
+    # dataclass (dataclasses.fields, dataclasses.replace).
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
+
     def validate(self) -> None:
         """Checks the values (a subclass does; the base accepts anything).
 
@@ -86,7 +102,7 @@ class ControllerParameters:
         """
 
     @classmethod
-    def numeric_fields(cls) -> list[dataclasses.Field]:
+    def numeric_fields(cls) -> list[dataclasses.Field[Any]]:
         """The dataclass fields held in the Context (every field not marked ``fixed``).
 
         Returns:
@@ -115,7 +131,8 @@ class ControllerParameters:
         """
         slots = _SLOTS.get(cls)
         if slots is None:
-            found, k = {}, 0
+            found: dict[str, int | slice] = {}
+            k = 0
             for f in cls.numeric_fields():
                 if f.metadata.get("per_leg"):
                     found[f.name] = slice(k, k + 6)
@@ -165,7 +182,7 @@ class ControllerParameters:
             ValueError: a per-leg field is neither one value nor six, or a field is not a
                 number.
         """
-        values = []
+        values: list[float] = []
         for f in self.numeric_fields():
             value = getattr(self, f.name)
             if f.metadata.get("per_leg"):
@@ -190,7 +207,8 @@ class ControllerParameters:
         Returns:
             A new dataclass of the same type (the ``fixed`` fields kept).
         """
-        changes, slots = {}, self.slots()
+        changes: dict[str, Any] = {}
+        slots = self.slots()
         for f in self.numeric_fields():
             slot = slots[f.name]
             if isinstance(slot, slice):
@@ -205,7 +223,7 @@ class ControllerParameters:
 _SLOTS: dict[type, Mapping[str, int | slice]] = {}  # ControllerParameters.slots, per class
 
 
-def _one_line(array):
+def _one_line(array: ArrayLike) -> str:
     """Six forces on one line, as a list (numpy's print wraps and pads)."""
     return f"[{', '.join(f'{v:.6g}' for v in np.ravel(array))}]"
 
@@ -251,11 +269,12 @@ class LegController(LeafSystem):
     registry_name: str | None = None  # the reference the registry built it by (failures say)
     _status_period: float | None = None  # the loop's time step (bind_loop): failures' status
 
-    def __init__(self, parameters: ControllerParameters | None = None):
+    def __init__(self, parameters: ControllerParameters | None = None) -> None:
         super().__init__()
         self.parameters = parameters
-        self._parameter_index = None
-        self.slots = types.MappingProxyType({})  # name -> place in parameter_vector
+        self._parameter_index: int | None = None
+        # name -> place in parameter_vector
+        self.slots: Mapping[str, int | slice] = types.MappingProxyType({})
         if parameters is not None:
             parameters.validate()
             self.slots = type(parameters).slots()
@@ -367,9 +386,9 @@ class LegController(LeafSystem):
         Raises:
             ValueError: the controller has no Context parameters.
         """
-        self._require_parameters()
+        parameters = self._require_parameters()
         own = self.GetMyContextFromRoot(root_context)
-        return self.parameters.from_vector(self.parameter_vector(own))
+        return parameters.from_vector(self.parameter_vector(own))
 
     def set_parameters(self, root_context: Context, **changes: float | list[float]) -> None:
         """Changes parameters in the Diagram's ``root_context``, after validating them.
@@ -383,8 +402,7 @@ class LegController(LeafSystem):
         Raises:
             ValueError: naming an unknown parameter or a bad value.
         """
-        self._require_parameters()
-        known = type(self.parameters).names()
+        known = type(self._require_parameters()).names()
         unknown = sorted(set(changes) - set(known))
         if unknown:
             raise ValueError(f"{type(self).__name__} has no parameter {unknown[0]!r}: its "
@@ -395,11 +413,13 @@ class LegController(LeafSystem):
         own.get_mutable_numeric_parameter(self._parameter_index).SetFromVector(
             new.to_vector())
 
-    def _require_parameters(self):
-        if self._parameter_index is None:
+    def _require_parameters(self) -> ControllerParameters:
+        """The parameters dataclass; ValueError if the controller has none."""
+        if self._parameter_index is None or self.parameters is None:
             raise ValueError(f"{type(self).__name__} has no Context parameters")
+        return self.parameters
 
-    def _calc_forces(self, context, output):
+    def _calc_forces(self, context: Context, output: BasicVector) -> None:
         e1, e2 = self.errors(context)
         try:
             f = self.forces(context, e1, e2)
@@ -415,14 +435,14 @@ class LegController(LeafSystem):
             self._non_finite(context, f, e1, e2)
         output.SetFromVector(f)
 
-    def _failure(self, context, problem):
+    def _failure(self, context: Context, problem: str) -> ControllerFailure:
         """The ``ControllerFailure`` of ``problem`` at ``context``'s time."""
         t = context.get_time()
         period = self._status_period
         return ControllerFailure(self.registry_name or type(self).__name__,
                                  None if period is None else round(t / period), t, problem)
 
-    def _six_forces(self, context, f):
+    def _six_forces(self, context: Context, f: Any) -> np.ndarray:
         """``forces``' result as a float array of six, or a ``ControllerFailure`` saying what
         it was instead."""
         try:
@@ -438,7 +458,7 @@ class LegController(LeafSystem):
             raise self._failure(context, f"returned {got}, expected 6")
         return raw.astype(float, copy=False)
 
-    def _non_finite(self, context, f, e1, e2):
+    def _non_finite(self, context: Context, f: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> None:
         """Forces whose sum is not finite: a divergence if the inputs were not finite either
         (a dropped sensor's NaN passed through), else the controller's failure. (A sum that
         overflowed of six finite forces passes.)"""
@@ -479,32 +499,37 @@ class PeriodicLegController(LegController):
     from the Context's values); ``period=None`` takes the closed loop's time step
     (``bind_time_step``)."""
 
-    def _declare_periodic_state(self, initial, period):
+    def _declare_periodic_state(self, initial: np.ndarray, period: float | None
+                                ) -> DiscreteStateIndex:
         """Declares the state (``initial``) and its events; returns the state's index."""
         if period is not None:
             check_positive(period=period)
-        self.period = None
+        self.period: float | None = None  # set when the update is declared
         self._state = self.DeclareDiscreteState(BasicVector(initial))
         self.DeclareInitializationDiscreteUpdateEvent(self._guarded_initialize)
         if period is not None:
             self._declare_update(float(period))
         return self._state
 
-    def bind_time_step(self, time_step):
+    def bind_time_step(self, time_step: float) -> None:
+        """Declares the update at the loop's time step if no ``period`` was given."""
         if self.period is None:
             self._declare_update(float(time_step))
 
-    def _declare_update(self, period):
+    def _declare_update(self, period: float) -> None:
         self.period = period
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._guarded_update)
 
-    def _guarded_update(self, context, discrete_state):
+    def _guarded_update(self, context: Context, discrete_state: DiscreteValues
+                        ) -> EventStatus | None:
         return self._guarded(self._update, "update", context, discrete_state)
 
-    def _guarded_initialize(self, context, discrete_state):
+    def _guarded_initialize(self, context: Context, discrete_state: DiscreteValues
+                            ) -> EventStatus | None:
         return self._guarded(self._initialize, "initialization", context, discrete_state)
 
-    def _guarded(self, method, what, context, discrete_state):
+    def _guarded(self, method: Callable[[Context, DiscreteValues], EventStatus | None], what: str,
+                 context: Context, discrete_state: DiscreteValues) -> EventStatus | None:
         """``method`` (the subclass's update or initialization), its errors a
         ``ControllerFailure`` naming ``what`` (an input's divergence passes)."""
         try:
@@ -514,8 +539,8 @@ class PeriodicLegController(LegController):
         except Exception as error:
             raise self._failure(context, f"in its {what}: {described(error)}") from error
 
-    def _initialize(self, context, discrete_state):
+    def _initialize(self, context: Context, discrete_state: DiscreteValues) -> EventStatus | None:
         raise NotImplementedError
 
-    def _update(self, context, discrete_state):
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> EventStatus | None:
         raise NotImplementedError

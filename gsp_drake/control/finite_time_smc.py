@@ -79,7 +79,9 @@ class FiniteTimeSmcParameters(ControllerParameters):
 
 
 @njit(cache=True)
-def finite_time_forces(e1, e2, A0, bias, r_ddot_g, parameters, index, saturation):
+def finite_time_forces(e1: np.ndarray, e2: np.ndarray, A0: np.ndarray, bias: np.ndarray,
+                       r_ddot_g: np.ndarray, parameters: np.ndarray, index: np.ndarray,
+                       saturation: bool) -> np.ndarray:
     """The control law below, compiled: ``bias`` = B0 ṙ + C0, ``parameters`` the numeric
     parameter vector, ``index`` the places in it of ``LAW_PARAMETERS`` (h: the first of six)."""
     d0, k = parameters[index[I_D0]], parameters[index[I_K]]
@@ -121,10 +123,11 @@ class FiniteTimeSmcController(LegController):
             paper's).
     """
 
-    def __init__(self, parameters: FiniteTimeSmcParameters | None = None):
-        super().__init__(parameters or FiniteTimeSmcParameters())
-        self._saturation = self.parameters.switching == "saturation"
-        self._index = type(self.parameters).slot_index(*LAW_PARAMETERS, per_leg=("h",))
+    def __init__(self, parameters: FiniteTimeSmcParameters | None = None) -> None:
+        p = parameters or FiniteTimeSmcParameters()
+        super().__init__(p)
+        self._saturation = p.switching == "saturation"
+        self._index = type(p).slot_index(*LAW_PARAMETERS, per_leg=("h",))
 
     def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
         model = self.dynamics(context)

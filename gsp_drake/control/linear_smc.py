@@ -35,7 +35,7 @@ class LinearSmcController(LegController):
 
     uses_model = False
 
-    def __init__(self, parameters: LinearSmcParameters | None = None):
+    def __init__(self, parameters: LinearSmcParameters | None = None) -> None:
         super().__init__(parameters or LinearSmcParameters())
 
     def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:

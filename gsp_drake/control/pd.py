@@ -33,7 +33,7 @@ class PdController(LegController):
 
     uses_model = False
 
-    def __init__(self, parameters: PdParameters | None = None):
+    def __init__(self, parameters: PdParameters | None = None) -> None:
         super().__init__(parameters or PdParameters())
 
     def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ import inspect
 import re
 import types
 import typing
+from pathlib import Path
 
 import numpy as np
 
@@ -58,7 +59,7 @@ class ControllerEntry:
     color: str  # matplotlib colour of its curves
     parameters_type: type[ControllerParameters] | None
     build: type[LegController]
-    defaults: dict = dataclasses.field(default_factory=dict)
+    defaults: dict[str, typing.Any] = dataclasses.field(default_factory=dict)
 
     def parameter_names(self) -> list[str]:
         """Every field of the parameters dataclass.
@@ -196,32 +197,32 @@ _resolved: dict[str, ControllerEntry] = {}  # entry points and module:Class, by 
 _colors_used = 0
 
 
-def _next_color():
+def _next_color() -> str:
     global _colors_used
     color = COLOR_CYCLE[_colors_used % len(COLOR_CYCLE)]
     _colors_used += 1
     return color
 
 
-def _check_name(name, what):
+def _check_name(name: object, what: str) -> None:
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
         raise ValueError(f"{what} {name!r} is not a controller name: use lower-case letters, "
                          "digits and underscores, starting with a letter")
 
 
-def _describe(point):
+def _describe(point: importlib.metadata.EntryPoint) -> str:
     dist = getattr(point, "dist", None)
     where = f" of {dist.name} {dist.version}" if dist is not None else ""
     return f"entry point {point.name} = {point.value!r}{where}"
 
 
-def _load_entry_points():
+def _load_entry_points() -> dict[str, importlib.metadata.EntryPoint]:
     """Name -> EntryPoint of the group, read once; a name given twice, a shipped or registered
     name, or a name that is not snake_case is refused (nothing is imported here)."""
     global _entry_points
     if _entry_points is not None:
         return _entry_points
-    found = {}
+    found: dict[str, importlib.metadata.EntryPoint] = {}
     for point in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         _check_name(point.name, f"{_describe(point)}:")
         if point.name in CONTROLLERS or point.name in _registered:
@@ -248,7 +249,8 @@ def clear_controller_cache() -> None:
     _resolved.clear()
 
 
-def _parameters_annotation(cls, parameter):
+def _parameters_annotation(cls: type[LegController], parameter: inspect.Parameter
+                           ) -> type[ControllerParameters] | None:
     """The ControllerParameters dataclass ``parameter``'s annotation names, or None."""
     try:
         annotation = typing.get_type_hints(cls.__init__).get("parameters", parameter.annotation)
@@ -263,10 +265,11 @@ def _parameters_annotation(cls, parameter):
     return found[0] if len(found) == 1 else None
 
 
-def _parameters_of(ref, cls):
+def _parameters_of(ref: str, cls: type[LegController]
+                   ) -> tuple[type[ControllerParameters] | None, dict[str, typing.Any]]:
     """(parameters type or None, defaults) of a controller class."""
     declared = getattr(cls, "parameters_type", None)
-    defaults = {}
+    defaults: dict[str, typing.Any] = {}
     constructor = next(k for k in cls.__mro__ if "__init__" in vars(k))
     shipped = [e for e in CONTROLLERS.values() if e.build is constructor and not e.defaults]
     if declared is None and shipped:  # a shipped class, or a subclass keeping its __init__
@@ -299,7 +302,8 @@ def _parameters_of(ref, cls):
     return declared, defaults
 
 
-def _entry_of_class(ref, cls, *, label=None, color=None):
+def _entry_of_class(ref: str, cls: typing.Any, *, label: str | None = None,
+                    color: str | None = None) -> ControllerEntry:
     if not (isinstance(cls, type) and issubclass(cls, LegController)):
         raise ValueError(f"controller {ref!r}: {cls!r} is not a LegController subclass")
     if cls.forces is LegController.forces:
@@ -317,14 +321,14 @@ def _entry_of_class(ref, cls, *, label=None, color=None):
     return ControllerEntry(ref, label, color, parameters_type, cls, defaults)
 
 
-def _check_color(ref, color):
+def _check_color(ref: str, color: object) -> None:
     from matplotlib.colors import is_color_like  # only for a controller that names a colour
 
     if not is_color_like(color):
         raise ValueError(f"controller {ref!r}: color {color!r} is not a matplotlib colour")
 
 
-def _import_reference(ref, module_name, attribute):
+def _import_reference(ref: str, module_name: str, attribute: str) -> object:
     try:
         target = importlib.import_module(module_name)
     except Exception as error:  # ImportError, or any error the module raises while importing
@@ -338,7 +342,7 @@ def _import_reference(ref, module_name, attribute):
     return target
 
 
-def _from_entry_point(point):
+def _from_entry_point(point: importlib.metadata.EntryPoint) -> ControllerEntry:
     try:
         cls = point.load()
     except Exception as error:
@@ -441,7 +445,7 @@ def controller_entry(name: str) -> ControllerEntry:
     return resolve_controller(name)
 
 
-def check_controller(ref: str, parameters: dict) -> None:
+def check_controller(ref: str, parameters: dict[str, typing.Any]) -> None:
     """Checks a reference and its parameters without building a LeafSystem.
 
     Args:
@@ -471,7 +475,8 @@ def make_controller(ref: str, **parameters: typing.Any) -> LegController:
     return resolve_controller(ref).make(**parameters)
 
 
-def read_parameters_file(path, controller: str | None = None) -> tuple[str | None, dict]:
+def read_parameters_file(path: str | Path, controller: str | None = None
+                         ) -> tuple[str | None, dict[str, typing.Any]]:
     """(controller, parameters) of a parameters file, as ``gsp-drake tune`` writes it::
 
         controller: pd            # optional: whom the parameters are for

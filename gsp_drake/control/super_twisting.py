@@ -13,10 +13,11 @@ cover).
 
 import dataclasses
 import math
+from typing import cast
 
 import numpy as np
 from numba import njit
-from pydrake.systems.framework import Context
+from pydrake.systems.framework import Context, DiscreteValues
 
 from gsp_drake.control.base import (
     ControllerParameters,
@@ -85,12 +86,14 @@ class SuperTwistingParameters(ControllerParameters):
 
 
 @njit(cache=True)
-def _sign(x):
+def _sign(x: float) -> float:
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
 @njit(cache=True)
-def super_twisting_forces(e1, e2, A0, bias, r_ddot_g, w, parameters, index):
+def super_twisting_forces(e1: np.ndarray, e2: np.ndarray, A0: np.ndarray, bias: np.ndarray,
+                          r_ddot_g: np.ndarray, w: np.ndarray, parameters: np.ndarray,
+                          index: np.ndarray) -> np.ndarray:
     """f = A0 (r̈_g - c e2 - k1 |s|^½ sign s + w) + B0ṙ + C0 (``bias`` = B0ṙ + C0), compiled;
     ``index`` the places of ``LAW_PARAMETERS`` in ``parameters``."""
     c = parameters[index[I_C]]
@@ -103,7 +106,8 @@ def super_twisting_forces(e1, e2, A0, bias, r_ddot_g, w, parameters, index):
 
 
 @njit(cache=True)
-def super_twisting_update(e1, e2, w, parameters, index, period):
+def super_twisting_update(e1: np.ndarray, e2: np.ndarray, w: np.ndarray, parameters: np.ndarray,
+                          index: np.ndarray, period: float) -> np.ndarray:
     """w after one period: forward Euler of ẇ = -k2 sign(s)."""
     c = parameters[index[I_C]]
     k2 = parameters[index[I_K2]] * parameters[index[I_L]]
@@ -149,9 +153,10 @@ class SuperTwistingController(PeriodicLegController):
     color = "tab:brown"
 
     def __init__(self, parameters: SuperTwistingParameters | None = None,
-                 period: float | None = None):
-        super().__init__(parameters or SuperTwistingParameters())
-        self._index = type(self.parameters).slot_index(*LAW_PARAMETERS)
+                 period: float | None = None) -> None:
+        p = parameters or SuperTwistingParameters()
+        super().__init__(p)
+        self._index = type(p).slot_index(*LAW_PARAMETERS)
         self._declare_periodic_state(np.zeros(6), period)
 
     def integral(self, context: Context) -> np.ndarray:
@@ -165,7 +170,7 @@ class SuperTwistingController(PeriodicLegController):
         """
         return context.get_discrete_state(self._state).get_value()
 
-    def _initialize(self, context, discrete_state):
+    def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
         discrete_state.get_mutable_vector(self._state).SetFromVector(np.zeros(6))
 
     def forces(self, context: Context, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
@@ -175,8 +180,9 @@ class SuperTwistingController(PeriodicLegController):
                                      self.integral(context), self.parameter_vector(context),
                                      self._index)
 
-    def _update(self, context, discrete_state):
-        e1, e2 = self.next_errors(context, self.period)
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        period = cast(float, self.period)  # declared before the first update
+        e1, e2 = self.next_errors(context, period)
         discrete_state.get_mutable_vector(self._state).SetFromVector(super_twisting_update(
             e1, e2, self.integral(context), self.parameter_vector(context), self._index,
-            self.period))
+            period))

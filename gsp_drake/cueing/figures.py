@@ -1,6 +1,7 @@
 """The cue run's figures: per axis the vehicle's specific force and angular velocity, what
 the washout commands, what the platform gives and what a person perceives of each."""
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,8 @@ CUE_AXES = (("surge", 0, True), ("sway", 1, True), ("heave", 2, True),
 CUE_SMOOTHING_S = 0.05  # the actual platform's stimulus: its 1 kHz chattering averaged
 
 
-def plot_cue_axis(cue, axis, *, out_path, title):
+def plot_cue_axis(cue: Mapping[str, np.ndarray], axis: str, *, out_path: str | Path,
+                  title: str) -> None:
     """One head axis of a cue run (``gsp-drake cue``), three panels on one time axis: the
     stimulus (the vehicle's specific force or angular velocity, the commanded platform's and
     the actual platform's, the last through a triangular window of 2 × ``CUE_SMOOTHING_S``:
@@ -78,7 +80,8 @@ def plot_cue_axis(cue, axis, *, out_path, title):
     plt.close(fig)
 
 
-def write_cue_figures(cue, out_dir, *, title):
+def write_cue_figures(cue: Mapping[str, np.ndarray], out_dir: str | Path, *, title: str
+                      ) -> list[Path]:
     """``cue_<axis>.png`` for the six ``CUE_AXES`` in ``out_dir``; returns their paths."""
     paths = []
     for name, _, _ in CUE_AXES:

@@ -12,12 +12,15 @@ import csv
 import dataclasses
 import io
 import math
+from collections.abc import Sequence
 from importlib.resources import as_file, files
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gsp_drake import files as gsp_files
+from gsp_drake.cueing.names import MANOEUVRES
 from gsp_drake.errors import shorten
 
 COLUMNS = ("t", "fx", "fy", "fz", "wx", "wy", "wz")
@@ -26,8 +29,6 @@ MAX_CSV_BYTES = 512 * 1024 ** 2  # an hour at 1 kHz is ~250 MB
 # A specific force that averages below this along the head's z axis is not a vehicle's
 # specific force (gravity included): most likely accelerations without gravity.
 MIN_MEAN_FZ = 2.5  # m/s², about g/4
-MANOEUVRES = ("braking_stop", "double_lane_change", "sustained_turn", "takeoff_roll",
-              "bumpy_road")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,10 +47,12 @@ class VehicleMotion:
 
     @property
     def duration(self) -> float:
+        """The last sample's time after the first (s)."""
         return float(self.time[-1] - self.time[0])
 
     @classmethod
-    def from_samples(cls, time, samples, *, what="motion") -> "VehicleMotion":
+    def from_samples(cls, time: ArrayLike, samples: ArrayLike, *, what: str = "motion"
+                     ) -> "VehicleMotion":
         """From time (N,) and samples (N, 6), checked as a file is."""
         time = np.asarray(time, dtype=float)
         samples = np.asarray(samples, dtype=float)
@@ -62,7 +65,8 @@ class VehicleMotion:
                    angular_velocity=samples[:, 3:].copy())
 
 
-def _check_table(table, what, *, lines, line_word):
+def _check_table(table: np.ndarray, what: str, *, lines: Sequence[int] | np.ndarray,
+                 line_word: str) -> None:
     """The checks every motion passes: finite values, ≥ 2 samples, increasing time, ≥ 10
     Hz, gravity in fz. ``lines`` numbers the rows for the messages."""
     if len(table) < 2:
@@ -94,7 +98,7 @@ def _check_table(table, what, *, lines, line_word):
             "instead?")
 
 
-def read_motion_csv(path) -> VehicleMotion:
+def read_motion_csv(path: str | Path) -> VehicleMotion:
     """Reads and checks a motion CSV; ``ValueError`` naming the file, the column, the line
     and the value for anything it refuses."""
     path = Path(path)
@@ -105,8 +109,10 @@ def read_motion_csv(path) -> VehicleMotion:
 def parse_motion_csv(text: str, *, what: str = "motion CSV") -> VehicleMotion:
     """A motion from the text of a CSV file (see ``read_motion_csv``)."""
     reader = csv.reader(io.StringIO(text))
-    header, header_line = None, 0
-    rows, lines = [], []
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[list[str]] = []
+    lines: list[int] = []
     for row in reader:
         if not any(cell.strip() for cell in row):
             continue  # blank lines
@@ -117,14 +123,13 @@ def parse_motion_csv(text: str, *, what: str = "motion CSV") -> VehicleMotion:
         lines.append(reader.line_num)
     if header is None:
         raise ValueError(f"{what}: empty; expected the header {','.join(COLUMNS)}")
-    duplicated = sorted({name for name in header if header.count(name) > 1 and name})
-    if duplicated:
-        raise ValueError(f"{what}: column {duplicated[0]} appears more than once in the "
+    problem = gsp_files.csv_header_problem(header, required=COLUMNS)
+    if problem is not None and problem.kind == "duplicated":
+        raise ValueError(f"{what}: column {problem.names[0]} appears more than once in the "
                          f"header (line {header_line})")
-    missing = [name for name in COLUMNS if name not in header]
-    if missing:
-        raise ValueError(f"{what}: missing column {', '.join(missing)} (the header at line "
-                         f"{header_line} is {shorten(','.join(header))}; expected "
+    if problem is not None:  # missing columns
+        raise ValueError(f"{what}: missing column {', '.join(problem.names)} (the header at "
+                         f"line {header_line} is {shorten(','.join(header))}; expected "
                          f"{','.join(COLUMNS)})")
     index = [header.index(name) for name in COLUMNS]
     table = np.empty((len(rows), len(COLUMNS)))
@@ -134,6 +139,7 @@ def parse_motion_csv(text: str, *, what: str = "motion CSV") -> VehicleMotion:
                              f"{len(header)}")
         for j, i in enumerate(index):
             cell = row[i].strip()
+            value: float | None
             try:
                 value = float(cell)
             except ValueError:
@@ -156,7 +162,7 @@ def motion_csv_text(motion: VehicleMotion, *, digits: int = 6) -> str:
     return ",".join(COLUMNS) + "\n" + body + "\n"
 
 
-def write_motion_csv(path, motion: VehicleMotion, *, digits: int = 6) -> Path:
+def write_motion_csv(path: str | Path, motion: VehicleMotion, *, digits: int = 6) -> Path:
     """Writes a motion as CSV (atomically: the file appears whole or not at all)."""
     path = Path(path)
     gsp_files.write_text(path, motion_csv_text(motion, digits=digits))
@@ -192,6 +198,7 @@ def manoeuvre_dir() -> Path:
 
 
 def manoeuvre_path(name: str) -> Path:
+    """The CSV of a shipped manoeuvre; ValueError for another name."""
     if name not in MANOEUVRES:
         raise ValueError(f"manoeuvre {shorten(name)} is not shipped; choose from "
                          f"{', '.join(MANOEUVRES)}")

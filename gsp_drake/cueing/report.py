@@ -1,5 +1,6 @@
-"""``gsp-drake cue MOTION.csv --out DIR``: a vehicle's motion through the motion-cueing filter
-and the real closed loop, and what the driver would perceive of it.
+"""The cue run (``cue``, what ``gsp-drake cue MOTION.csv --out DIR`` calls): a vehicle's motion
+through the motion-cueing filter and the real closed loop, and what the driver would perceive
+of it.
 
     vehicle motion (CSV, resampled to the loop's 1 ms) --> cueing filter (Drake Simulator)
     --> commanded platform pose --> IK: r_g, ṙ_g, r̈_g (DesiredSamples.from_poses)
@@ -16,20 +17,19 @@ Outputs: ``cue.json`` (status, perceived errors per head axis of the actual plat
 and, for comparison, of the commanded one, the pose tracking, and ``gsp_drake.metrics.run_metrics``'
 limit events, margins and tracking metrics), ``cue.npz`` (the poses, motions and perceived
 signals, with the run's own signals), ``cue_<axis>.png`` for surge, sway, heave, roll, pitch
-and yaw (``figures.write_cue_figures``) and, with ``--html``, ``replay.html`` with the
+and yaw (``figures.write_cue_figures``) and, with ``html``, ``replay.html`` with the
 commanded pose as the ghost.
 """
 
-import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gsp_drake import files
 from gsp_drake.control.base import LegController
-from gsp_drake.control.registry import controller_names, make_controller
+from gsp_drake.control.registry import make_controller
 from gsp_drake.cueing import figures as plots
 from gsp_drake.cueing.motion_csv import (
     MANOEUVRES,
@@ -38,21 +38,21 @@ from gsp_drake.cueing.motion_csv import (
     read_motion_csv,
     resample,
 )
+from gsp_drake.cueing.names import DEFAULT_CONTROLLER
 from gsp_drake.cueing.vestibular import perceived, perception_errors, platform_motion
 from gsp_drake.cueing.washout import CueingParameters, CueingRun, simulate_cueing
-from gsp_drake.errors import shorten
+from gsp_drake.errors import RunFailedError, refusing, shorten
 from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation import replay
 from gsp_drake.simulation.closed_loop import ClosedLoop, Run, build_closed_loop, simulate
 from gsp_drake.simulation.scenarios import ScenarioConfig
 from gsp_drake.stack.desired_trajectory import DesiredSamples
 
-DEFAULT_CONTROLLER = "finite_time_smc"  # the paper's proposed one (study.paper, Sec. 3.2)
 PARAMETER_FIELDS = tuple(field.name for field in dataclasses.fields(CueingParameters))
 MAX_LAG_S = 5.0  # the perceived lag is searched within ± this
 
 
-def read_cueing_parameters(path) -> CueingParameters:
+def read_cueing_parameters(path: str | Path) -> CueingParameters:
     """``CueingParameters`` with the fields of a YAML mapping written over the defaults (read
     through ``files.read_yaml``: aliases refused, size bounded); ValueError naming the file and
     the field for an unknown field or a bad value (a number, or 3 for a per-axis field)."""
@@ -142,14 +142,14 @@ def plan_cue(motion: VehicleMotion, *, name: str, parameters: CueingParameters |
             raise
         raise ValueError(f"motion {name}: the cue leaves the platform's stroke: {error}; scale "
                          "the translational channel down (translational_scale and "
-                         "translational_limit in --cueing; cueing_workspace.workspace_scale "
+                         "translational_limit in `cueing`; cueing_workspace.workspace_scale "
                          "finds the largest factor that fits), or limit the tilt "
                          "(tilt_limit_deg)") from None
     return CuePlan(name=name, motion=grid, parameters=parameters,
                    controller_name=controller_name, cue=cue, loop=loop)
 
 
-def quaternion_rpy(quaternion) -> np.ndarray:
+def quaternion_rpy(quaternion: ArrayLike) -> np.ndarray:
     """(roll, pitch, yaw) (N, 3) of unit quaternions w-x-y-z, R = Rz(yaw) Ry(pitch) Rx(roll)
     (the cueing filter's convention)."""
     w, x, y, z = np.asarray(quaternion, dtype=float).T
@@ -159,7 +159,7 @@ def quaternion_rpy(quaternion) -> np.ndarray:
         np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))])
 
 
-def _continuous_unit(quaternion):
+def _continuous_unit(quaternion: ArrayLike) -> np.ndarray:
     """Unit quaternions with no sign flip from one sample to the next (q and −q are the same
     rotation; the rate 2 q* ⊗ q̇ needs them continuous)."""
     q = np.asarray(quaternion, dtype=float)
@@ -168,7 +168,7 @@ def _continuous_unit(quaternion):
     return np.where((np.cumsum(flips) % 2 == 1)[:, None], -q, q)
 
 
-def _from_rest(motion: VehicleMotion, quaternion, gravity) -> VehicleMotion:
+def _from_rest(motion: VehicleMotion, quaternion: np.ndarray, gravity: float) -> VehicleMotion:
     """The platform's motion with its first sample that of rest (f = R_0ᵀ g e_z, ω = 0): the
     plant and the filter start at rest at t_0, where ``platform_motion``'s one-sided end
     estimate would copy the next step's acceleration, and the vestibular model starts from
@@ -183,14 +183,14 @@ def _from_rest(motion: VehicleMotion, quaternion, gravity) -> VehicleMotion:
     return VehicleMotion(time=motion.time, specific_force=force, angular_velocity=rate)
 
 
-def _excursion(position, rpy, home):
+def _excursion(position: np.ndarray, rpy: np.ndarray, home: np.ndarray) -> dict[str, list]:
     offset = position - home
     return {"peak_excursion_m": np.max(np.abs(offset), axis=0).tolist(),
             "peak_attitude_deg": np.degrees(np.max(np.abs(rpy), axis=0)).tolist(),
             "final_offset_m": offset[-1].tolist()}
 
 
-def _signal_rms(values):
+def _signal_rms(values: np.ndarray) -> dict[str, float]:
     """RMS per axis of a perceived signal's departure from its first (steady) value."""
     departure = values - values[:1]
     return dict(zip("xyz", np.sqrt(np.mean(departure ** 2, axis=0)).tolist()))
@@ -198,11 +198,13 @@ def _signal_rms(values):
 
 @dataclasses.dataclass
 class CueResult:
-    """A finished cue run: ``metrics`` (cue.json), ``arrays`` (cue.npz) and the ``run``."""
+    """A finished cue run: ``metrics`` (cue.json), ``arrays`` (cue.npz), the ``run`` and the
+    files ``cue`` wrote."""
 
     metrics: dict
     arrays: dict
     run: Run
+    written: list[Path] = dataclasses.field(default_factory=list)
 
 
 def run_cue(plan: CuePlan) -> CueResult:
@@ -270,7 +272,7 @@ def run_cue(plan: CuePlan) -> CueResult:
                      arrays={**signals, **arrays}, run=run)
 
 
-def write_cue(result: CueResult, out, *, html: bool = False) -> list[Path]:
+def write_cue(result: CueResult, out: str | Path, *, html: bool = False) -> list[Path]:
     """cue.npz, the figures, optionally replay.html, and cue.json last (a metrics file always
     has its arrays beside it); returns the paths."""
     out = Path(out)
@@ -281,7 +283,7 @@ def write_cue(result: CueResult, out, *, html: bool = False) -> list[Path]:
             result.arrays, out,
             title=f"{result.metrics['motion']}: {result.metrics['controller']}")
         if html:
-            written.append(replay.write_replay(result.run, out / "replay.html"))
+            written.append(Path(replay.write_replay(result.run, out / "replay.html")))
     files.write_json(out / "cue.json", result.metrics)
     return [out / "cue.json", *written]
 
@@ -307,65 +309,43 @@ def summary_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def _check(args):
-    """Everything the user gave, checked before the run (ValueError: a refusal)."""
-    motion, name = resolve_motion(args.motion)
-    parameters = read_cueing_parameters(args.cueing) if args.cueing else CueingParameters()
-    make_controller(args.controller)  # refused by name before the filter runs
-    out = files.writable_folder(args.out)
-    return motion, name, parameters, out
+def _cueing_parameters(cueing: str | Path | CueingParameters | None) -> CueingParameters:
+    if isinstance(cueing, CueingParameters):
+        return cueing
+    return read_cueing_parameters(cueing) if cueing else CueingParameters()
 
 
-def cue_command(args, *, refusals, run_diverged) -> None:
-    """``gsp-drake cue``: the inputs checked inside ``refusals()`` (the CLI's: a ValueError is
-    a one-line refusal, exit 2), the cue planned (a cue past the stroke is refused too), run
-    and written; a diverged run writes its status and signals and raises ``run_diverged``."""
-    with refusals():
-        motion, name, parameters, out = _check(args)
-        plan = plan_cue(motion, name=name, parameters=parameters, controller=args.controller)
-    print(f"cueing {name} ({plan.motion.time[-1]:g} s) with {args.controller} ...", flush=True)
+def cue(motion: str | Path | VehicleMotion, *, out: str | Path,
+        controller: str = DEFAULT_CONTROLLER,
+        cueing: str | Path | CueingParameters | None = None, html: bool = False,
+        name: str | None = None) -> CueResult:
+    """``gsp-drake cue``: a vehicle's ``motion`` (a CSV path, a shipped manoeuvre's name or a
+    ``VehicleMotion``, then called ``name``) through the cueing filter (``cueing``: its
+    parameters, or a YAML file of their fields over the defaults) and the closed loop with
+    ``controller``, and what a driver would perceive of it; writes ``write_cue``'s files in
+    ``out`` (with ``html``, replay.html too). Everything is checked before the filter runs
+    (``InputError``: a cue past the stroke too); a run that diverged writes its status and
+    signals and ends in ``RunFailedError``."""
+    with refusing():
+        if isinstance(motion, VehicleMotion):
+            vehicle, label = motion, name or "motion"
+        else:
+            vehicle, label = resolve_motion(str(motion))
+        parameters = _cueing_parameters(cueing)
+        make_controller(controller)  # refused by name before the filter runs
+        folder = files.writable_folder(out, "`out`")
+        plan = plan_cue(vehicle, name=label, parameters=parameters, controller=controller)
+    print(f"cueing {label} ({plan.motion.time[-1]:g} s) with {controller} ...", flush=True)
     result = run_cue(plan)
-    written = write_cue(result, out, html=args.html)
+    result.written = write_cue(result, folder, html=html)
     if result.metrics["status"] != "ok":
         m = result.metrics
-        raise run_diverged(f"the run diverged at t = {m['diverged_at_s']:.4f} s "
-                           f"({m['signal']}): {m['message']}; wrote {out / 'cue.json'} "
-                           "(status, no perception) and the signals up to then")
-    print(json.dumps({k: result.metrics[k] for k in ("status", "perceived", "events",
-                                                     "pose_tracking")}, indent=1))
-    print(summary_table(result.metrics))
-    print(f"wrote {', '.join(str(p) for p in written)}")
+        raise RunFailedError(f"the run diverged at t = {m['diverged_at_s']:.4f} s "
+                             f"({m['signal']}): {m['message']}; wrote {folder / 'cue.json'} "
+                             "(status, no perception) and the signals up to then")
+    return result
 
 
-def add_cue_parser(subparsers, *, refusals, run_diverged) -> argparse.ArgumentParser:
-    """Adds ``cue MOTION.csv --out DIR [--controller C] [--cueing PARAMS.yaml] [--html]`` to
-    the CLI's sub-commands (``refusals`` and ``run_diverged``: the CLI's one-line refusal
-    context and its diverged-run error)."""
-    try:
-        choices = " | ".join(controller_names())
-    except ValueError:  # a broken plugin is refused when it is used, not in --help
-        choices = DEFAULT_CONTROLLER
-    parser = subparsers.add_parser(
-        "cue", help="a vehicle's motion through the cueing filter and the closed loop, and "
-        "what a driver perceives of it")
-    parser.add_argument("motion", metavar="MOTION.csv",
-                        help="header t,fx,fy,fz,wx,wy,wz (s; m/s², fz = +9.81 at rest; rad/s; "
-                             f"head frame x forward, y left, z up), or a shipped manoeuvre: "
-                             f"{', '.join(MANOEUVRES)}")
-    parser.add_argument("--out", required=True, metavar="DIR")
-    parser.add_argument("--controller", default=DEFAULT_CONTROLLER, metavar="CONTROLLER",
-                        help=f"{choices} | package.module:Class (default: "
-                             f"{DEFAULT_CONTROLLER}, the paper's proposed controller)")
-    parser.add_argument("--cueing", metavar="PARAMS.yaml",
-                        help="CueingParameters fields over the defaults, e.g. "
-                             "'translational_scale: 0.2'")
-    parser.add_argument("--html", action="store_true",
-                        help="also write DIR/replay.html (the commanded pose as the ghost)")
-    parser.set_defaults(run=lambda args: cue_command(args, refusals=refusals,
-                                                     run_diverged=run_diverged))
-    return parser
-
-
-__all__ = ["DEFAULT_CONTROLLER", "CuePlan", "CueResult", "add_cue_parser", "cue_command",
-           "plan_cue", "quaternion_rpy", "read_cueing_parameters", "resolve_motion",
-           "run_cue", "write_cue"]
+__all__ = ["DEFAULT_CONTROLLER", "CuePlan", "CueResult", "cue", "plan_cue", "quaternion_rpy",
+           "read_cueing_parameters", "resolve_motion", "run_cue", "summary_table",
+           "write_cue"]

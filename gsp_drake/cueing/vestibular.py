@@ -31,8 +31,10 @@ starts at rest is not "felt" starting up.
 """
 
 import dataclasses
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import signal
 
 from gsp_drake.cueing.motion_csv import VehicleMotion
@@ -56,13 +58,14 @@ class OtolithModel:
     long: float = 5.33  # τ_L, s
     short: float = 0.66  # τ_S, s
 
-    def transfer_function(self):
+    def transfer_function(self) -> tuple[np.ndarray, np.ndarray]:
         """(numerator, denominator), highest power first."""
         return (self.gain * np.array([self.lead, 1.0]),
                 np.polymul([self.long, 1.0], [self.short, 1.0]))
 
     @property
     def steady_gain(self) -> float:
+        """The gain to a sustained specific force: K."""
         return self.gain
 
 
@@ -74,13 +77,15 @@ class CanalModel:
     short: float = 0.005  # τ_S, s
     adaptation: float = 80.0  # τ_a, s
 
-    def transfer_function(self):
+    def transfer_function(self) -> tuple[np.ndarray, np.ndarray]:
+        """(numerator, denominator), highest power first."""
         return (np.array([self.adaptation * self.long, 0.0, 0.0]),
                 np.polymul(np.polymul([self.adaptation, 1.0], [self.long, 1.0]),
                            [self.short, 1.0]))
 
     @property
     def steady_gain(self) -> float:
+        """The gain to a sustained rotation: none."""
         return 0.0
 
 
@@ -88,7 +93,7 @@ OTOLITHS = OtolithModel()
 CANALS = CanalModel()
 
 
-def _uniform_time(time):
+def _uniform_time(time: ArrayLike) -> tuple[np.ndarray, float]:
     time = np.asarray(time, dtype=float)
     if time.ndim != 1 or len(time) < 2 or not np.all(np.isfinite(time)):
         raise ValueError(f"time must be (N,) finite with N >= 2, got shape {time.shape}")
@@ -101,7 +106,8 @@ def _uniform_time(time):
     return time, step
 
 
-def _perceive(time, values, model, what):
+def _perceive(time: np.ndarray, values: ArrayLike, model: OtolithModel | CanalModel, what: str
+              ) -> np.ndarray:
     values = np.asarray(values, dtype=float)
     if values.shape != (len(time), 3) or not np.all(np.isfinite(values)):
         raise ValueError(f"{what} must be finite (N, 3) with N = {len(time)}, got shape "
@@ -119,8 +125,9 @@ def _perceive(time, values, model, what):
     return np.asarray(output).reshape(len(time), 3)
 
 
-def perceived(time, specific_force, angular_velocity, *, otoliths: OtolithModel = OTOLITHS,
-              canals: CanalModel = CANALS):
+def perceived(time: ArrayLike, specific_force: ArrayLike, angular_velocity: ArrayLike, *,
+              otoliths: OtolithModel = OTOLITHS, canals: CanalModel = CANALS
+              ) -> tuple[np.ndarray, np.ndarray]:
     """(perceived specific force (N, 3), perceived angular velocity (N, 3)) of a motion
     sampled at equally spaced ``time`` (N,), head frame, each axis through its organ's
     transfer function from the steady state of the first sample."""
@@ -129,7 +136,8 @@ def perceived(time, specific_force, angular_velocity, *, otoliths: OtolithModel 
             _perceive(time, angular_velocity, canals, "angular_velocity"))
 
 
-def platform_motion(time, position, quaternion, *, head_offset=(0.0, 0.0, 0.0),
+def platform_motion(time: ArrayLike, position: ArrayLike, quaternion: ArrayLike, *,
+                    head_offset: ArrayLike = (0.0, 0.0, 0.0),
                     gravity: float = STANDARD_GRAVITY) -> VehicleMotion:
     """The specific force and angular velocity a person on the platform receives, in the
     platform frame, from its poses (p_BoPo_B (N, 3), quaternions of R_BP (N, 4)) sampled at
@@ -154,7 +162,8 @@ def platform_motion(time, position, quaternion, *, head_offset=(0.0, 0.0, 0.0),
                          angular_velocity=angular_velocity)
 
 
-def lag(reference, delayed, time_step: float, max_lag: float):
+def lag(reference: np.ndarray, delayed: np.ndarray, time_step: float, max_lag: float
+        ) -> float | None:
     """The delay (s) of ``delayed`` behind ``reference`` that maximises their
     cross-correlation (means removed), searched within ±``max_lag``; None when either
     signal has (next to) no variation, or when the best is at the edge of the search (the
@@ -173,7 +182,7 @@ def lag(reference, delayed, time_step: float, max_lag: float):
 
 def perception_errors(vehicle: VehicleMotion, platform: VehicleMotion, *,
                       max_lag: float = 5.0, otoliths: OtolithModel = OTOLITHS,
-                      canals: CanalModel = CANALS) -> dict:
+                      canals: CanalModel = CANALS) -> dict[str, dict[str, dict[str, Any]]]:
     """The cue's quality: per head axis, the RMS and peak of the perceived error (platform
     minus vehicle, through the same vestibular model) of the specific force (m/s²) and the
     angular velocity (rad/s), and the lag of the platform's perceived signal behind the
@@ -189,10 +198,10 @@ def perception_errors(vehicle: VehicleMotion, platform: VehicleMotion, *,
     platform_f, platform_w = perceived(time, platform.specific_force,
                                        platform.angular_velocity, otoliths=otoliths,
                                        canals=canals)
-    out = {}
+    out: dict[str, dict[str, dict[str, Any]]] = {}
     for key, unit, wanted, got in (("specific_force", "m_s2", vehicle_f, platform_f),
                                    ("angular_velocity", "rad_s", vehicle_w, platform_w)):
-        axes = {}
+        axes: dict[str, dict[str, Any]] = {}
         for k, axis in enumerate("xyz"):
             error = got[:, k] - wanted[:, k]
             axes[axis] = {f"rms_error_{unit}": float(np.sqrt(np.mean(error ** 2))),

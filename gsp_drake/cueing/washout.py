@@ -28,9 +28,10 @@ cos θ sin φ, cos θ cos φ), has the sign of the vehicle's specific force.
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
-from pydrake.symbolic import MakeVectorVariable, asin, cos, sin
+from pydrake.symbolic import Expression, MakeVectorVariable, asin, cos, sin
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
     Adder,
@@ -41,6 +42,7 @@ from pydrake.systems.primitives import (
     Multiplexer,
     Saturation,
     SymbolicVectorSystem,
+    VectorLog,
 )
 from scipy.signal import cont2discrete
 
@@ -52,7 +54,7 @@ MAX_TIME_STEP = 0.1  # s: the filter runs at the loop's period, at least the 10 
 _AXES = ("x", "y", "z")
 
 
-def _three(name, value, *, allow_zero=False):
+def _three(name: str, value: Any, *, allow_zero: bool = False) -> tuple[float, ...]:
     """A per-axis field as a tuple of 3 positive (or non-negative) finite floats; a scalar is
     taken for every axis."""
     try:
@@ -68,7 +70,8 @@ def _three(name, value, *, allow_zero=False):
     return tuple(float(v) for v in array)
 
 
-def _scalar(name, value, low, high, *, low_open=True, high_open=False):
+def _scalar(name: str, value: Any, low: float, high: float, *, low_open: bool = True,
+            high_open: bool = False) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -144,7 +147,7 @@ class CueingParameters:
     rotational_frequency: tuple = (1.0, 1.0, 1.0)  # rad/s, ωn of the 2nd-order high-pass
     rotational_damping: tuple = (0.7, 0.7, 0.7)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, allow_zero in (("translational_scale", True), ("translational_limit", False),
                                  ("translational_frequency", False),
                                  ("translational_damping", False),
@@ -185,7 +188,7 @@ class CueingParameters:
                                       self.translational_limit))
 
 
-def _companion(denominator):
+def _companion(denominator: np.ndarray | list[float]) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of the controllable canonical form of a monic denominator s^n + a_{n-1} s^{n-1}
     + ... + a_0 (coefficients highest power first): x_{i+1}' = x_{i+2}, x_n' = −Σ a_i x_{i+1}
     + u, so that C = [b_0 ... b_{n-1}] gives the strictly proper numerator Σ b_i s^i."""
@@ -199,7 +202,8 @@ def _companion(denominator):
     return A, B
 
 
-def _discrete_bank(filters, time_step):
+def _discrete_bank(filters: list[tuple[np.ndarray | list[float], list[list[float]]]],
+                   time_step: float) -> LinearSystem:
     """A discrete LinearSystem of independent SISO filters, one per axis, each given by
     (denominator, numerator rows): the continuous state space zero-order-hold discretised at
     ``time_step`` (exact for the held input the discrete loop gives). D = 0 (strictly proper
@@ -229,13 +233,15 @@ def _discrete_bank(filters, time_step):
     return LinearSystem(Ad, Bd, Cd, Dd, time_step)
 
 
-def translational_filter_denominator(frequency, damping, washout):
+def translational_filter_denominator(frequency: float, damping: float,
+                                     washout: float) -> np.ndarray:
     """(s² + 2ζωn s + ωn²)(s + ωb), highest power first: the translational high-pass
     s³/den takes the acceleration, s/den gives the position it integrates to twice."""
     return np.polymul([1.0, 2.0 * damping * frequency, frequency ** 2], [1.0, washout])
 
 
-def _rotation_matrix(phi, theta, psi):
+def _rotation_matrix(phi: Expression, theta: Expression,
+                     psi: Expression) -> list[list[Expression]]:
     """R_BP = Rz(ψ) Ry(θ) Rx(φ) as 3×3 nested lists of Expressions."""
     cf, sf, ct, st = cos(phi), sin(phi), cos(theta), sin(theta)
     cp, sp = cos(psi), sin(psi)
@@ -244,7 +250,7 @@ def _rotation_matrix(phi, theta, psi):
             [-st, ct * sf, ct * cf]]
 
 
-def _gravity_residual_system(gravity):
+def _gravity_residual_system(gravity: float) -> SymbolicVectorSystem:
     """e = f − g R_BPᵀ e_z from [vehicle_motion (6); attitude (3)]: the specific force the
     platform's current attitude does not already give through gravity."""
     u = MakeVectorVariable(9, "u")
@@ -254,7 +260,7 @@ def _gravity_residual_system(gravity):
     return SymbolicVectorSystem(input=u, output=[u[i] - rendered[i] for i in range(3)])
 
 
-def _rotate_to_base_system():
+def _rotate_to_base_system() -> SymbolicVectorSystem:
     """a_B = R_BP d from [d (3); attitude (3)]."""
     u = MakeVectorVariable(6, "u")
     R = _rotation_matrix(u[3], u[4], u[5])
@@ -262,12 +268,12 @@ def _rotate_to_base_system():
         R[i][0] * u[0] + R[i][1] * u[1] + R[i][2] * u[2] for i in range(3)])
 
 
-def _asin_system(size):
+def _asin_system(size: int) -> SymbolicVectorSystem:
     u = MakeVectorVariable(size, "u")
     return SymbolicVectorSystem(input=u, output=[asin(u[i]) for i in range(size)])
 
 
-def _quaternion_system():
+def _quaternion_system() -> SymbolicVectorSystem:
     """(roll, pitch, yaw) -> (qw, qx, qy, qz) of Rz(ψ) Ry(θ) Rx(φ)."""
     u = MakeVectorVariable(3, "u")
     cr, sr = cos(0.5 * u[0]), sin(0.5 * u[0])
@@ -280,7 +286,7 @@ def _quaternion_system():
         cr * cp * sy - sr * sp * cy])
 
 
-def _check_time_step(time_step):
+def _check_time_step(time_step: Any) -> float:
     try:
         time_step = float(time_step)
     except (TypeError, ValueError):
@@ -290,7 +296,7 @@ def _check_time_step(time_step):
     return time_step
 
 
-def _check_home(home_position):
+def _check_home(home_position: Any) -> np.ndarray:
     try:
         home = np.array(home_position, dtype=float)
     except (TypeError, ValueError):
@@ -302,8 +308,135 @@ def _check_home(home_position):
     return home
 
 
+def _add_rotational_channel(builder: DiagramBuilder, *, parameters: CueingParameters,
+                            time_step: float) -> LinearSystem:
+    """Step 1 of ``make_cueing_filter``: scale, limit and high-pass the angular velocity into
+    the rotational attitude; exports the diagram's ``vehicle_motion`` input. Returns the
+    filter bank, whose output is (φ_r, θ_r, ψ_r)."""
+    p, h = parameters, time_step
+    add = builder.AddNamedSystem
+    rotational_input = np.zeros((3, 6))
+    rotational_input[:, 3:] = np.diag(p.rotational_scale)
+    rot_scale = add("rotational_scale", MatrixGain(rotational_input))
+    rot_limit = add("rotational_limit", Saturation(-np.array(p.rotational_limit),
+                                                   np.array(p.rotational_limit)))
+    rot_filter = add("rotational_filter", _discrete_bank(
+        [([1.0, 2.0 * z * w, w * w], [[0.0, 1.0]])
+         for w, z in zip(p.rotational_frequency, p.rotational_damping)], h))
+    builder.ExportInput(rot_scale.get_input_port(), "vehicle_motion")
+    builder.Connect(rot_scale.get_output_port(), rot_limit.get_input_port())
+    builder.Connect(rot_limit.get_output_port(), rot_filter.get_input_port())
+    return rot_filter
+
+
+def _add_tilt_channel(builder: DiagramBuilder, *, parameters: CueingParameters,
+                      time_step: float) -> LinearSystem:
+    """Step 2 of ``make_cueing_filter``, tilt coordination: (roll target from f_y, pitch
+    target from -f_x), in units of g, low-passed, limited, and followed at most at the tilt
+    rate limit. Returns the tilt's state system, whose output is (φ_t, θ_t)."""
+    p, h = parameters, time_step
+    g = p.gravity
+    add = builder.AddNamedSystem
+    tilt_input = np.zeros((2, 6))
+    tilt_input[0, 1] = p.tilt_gain / g
+    tilt_input[1, 0] = -p.tilt_gain / g
+    tilt_scale = add("tilt_scale", MatrixGain(tilt_input))
+    w, z = p.tilt_frequency, p.tilt_damping
+    tilt_lowpass = add("tilt_lowpass", _discrete_bank(
+        [([1.0, 2.0 * z * w, w * w], [[w * w, 0.0]])] * 2, h))
+    sine_limit = math.sin(math.radians(p.tilt_limit_deg))
+    tilt_limit = add("tilt_limit", Saturation(np.full(2, -sine_limit), np.full(2, sine_limit)))
+    tilt_target = add("tilt_target", _asin_system(2))
+    step_limit = math.radians(p.tilt_rate_limit_deg_s) * h
+    tilt_error = add("tilt_error", Adder(2, 2))
+    tilt_negate = add("tilt_negate", Gain(-1.0, 2))
+    tilt_step = add("tilt_rate_limit", Saturation(np.full(2, -step_limit),
+                                                   np.full(2, step_limit)))
+    tilt = add("tilt", LinearSystem(np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), h))
+    builder.ConnectInput("vehicle_motion", tilt_scale.get_input_port())
+    builder.Connect(tilt_scale.get_output_port(), tilt_lowpass.get_input_port())
+    builder.Connect(tilt_lowpass.get_output_port(), tilt_limit.get_input_port())
+    builder.Connect(tilt_limit.get_output_port(), tilt_target.get_input_port())
+    builder.Connect(tilt_target.get_output_port(), tilt_error.get_input_port(0))
+    builder.Connect(tilt.get_output_port(), tilt_negate.get_input_port())
+    builder.Connect(tilt_negate.get_output_port(), tilt_error.get_input_port(1))
+    builder.Connect(tilt_error.get_output_port(), tilt_step.get_input_port())
+    builder.Connect(tilt_step.get_output_port(), tilt.get_input_port())
+    return tilt
+
+
+def _add_attitude(builder: DiagramBuilder, *, rotational: LinearSystem,
+                  tilt: LinearSystem) -> Adder:
+    """Step 3 of ``make_cueing_filter``: attitude = rotational + tilt (the tilt has no
+    yaw)."""
+    add = builder.AddNamedSystem
+    tilt_to_attitude = add("tilt_to_attitude", MatrixGain(np.eye(3, 2)))
+    attitude = add("attitude", Adder(2, 3))
+    builder.Connect(tilt.get_output_port(), tilt_to_attitude.get_input_port())
+    builder.Connect(rotational.get_output_port(), attitude.get_input_port(0))
+    builder.Connect(tilt_to_attitude.get_output_port(), attitude.get_input_port(1))
+    return attitude
+
+
+def _add_translational_channel(builder: DiagramBuilder, *, parameters: CueingParameters,
+                               time_step: float, attitude: Adder) -> LinearSystem:
+    """Step 4 of ``make_cueing_filter``: the gravity residual at the current attitude,
+    scaled, limited, taken to the base frame and high-passed into the position offset.
+    Returns the filter bank, whose output is the offset p (m)."""
+    p, h = parameters, time_step
+    g = p.gravity
+    add = builder.AddNamedSystem
+    residual_in = add("motion_and_attitude", Multiplexer([6, 3]))
+    residual = add("gravity_residual", _gravity_residual_system(g))
+    trans_scale = add("translational_scale", MatrixGain(np.diag(p.translational_scale)))
+    trans_limit = add("translational_limit", Saturation(-np.array(p.translational_limit),
+                                                        np.array(p.translational_limit)))
+    rotate_in = add("force_and_attitude", Multiplexer([3, 3]))
+    rotate = add("to_base_frame", _rotate_to_base_system())
+    trans_filter = add("translational_filter", _discrete_bank(
+        [(translational_filter_denominator(w, z, b), [[0.0, 1.0, 0.0]])
+         for w, z, b in zip(p.translational_frequency, p.translational_damping,
+                            p.translational_washout)], h))
+    builder.ConnectInput("vehicle_motion", residual_in.get_input_port(0))
+    builder.Connect(attitude.get_output_port(), residual_in.get_input_port(1))
+    builder.Connect(residual_in.get_output_port(), residual.get_input_port())
+    builder.Connect(residual.get_output_port(), trans_scale.get_input_port())
+    builder.Connect(trans_scale.get_output_port(), trans_limit.get_input_port())
+    builder.Connect(trans_limit.get_output_port(), rotate_in.get_input_port(0))
+    builder.Connect(attitude.get_output_port(), rotate_in.get_input_port(1))
+    builder.Connect(rotate_in.get_output_port(), rotate.get_input_port())
+    builder.Connect(rotate.get_output_port(), trans_filter.get_input_port())
+    return trans_filter
+
+
+def _add_pose(builder: DiagramBuilder, *, home: np.ndarray, offset: LinearSystem,
+              attitude: Adder) -> None:
+    """Step 5 of ``make_cueing_filter``: the pose (home + offset, the attitude's quaternion)
+    and the same pose in roll-pitch-yaw, exported as ``platform_pose`` and
+    ``platform_pose_rpy``."""
+    add = builder.AddNamedSystem
+    offset_and_attitude = add("offset_and_attitude", Multiplexer([3, 3]))
+    pose_rpy = add("pose_rpy", AffineSystem(
+        A=np.zeros((0, 0)), B=np.zeros((0, 6)), f0=np.zeros(0), C=np.zeros((6, 0)),
+        D=np.eye(6), y0=np.concatenate([home, np.zeros(3)])))
+    position = add("position", AffineSystem(
+        A=np.zeros((0, 0)), B=np.zeros((0, 3)), f0=np.zeros(0), C=np.zeros((3, 0)),
+        D=np.eye(3), y0=home))
+    quaternion = add("quaternion", _quaternion_system())
+    pose = add("pose", Multiplexer([3, 4]))
+    builder.Connect(offset.get_output_port(), offset_and_attitude.get_input_port(0))
+    builder.Connect(attitude.get_output_port(), offset_and_attitude.get_input_port(1))
+    builder.Connect(offset_and_attitude.get_output_port(), pose_rpy.get_input_port())
+    builder.Connect(offset.get_output_port(), position.get_input_port())
+    builder.Connect(attitude.get_output_port(), quaternion.get_input_port())
+    builder.Connect(position.get_output_port(), pose.get_input_port(0))
+    builder.Connect(quaternion.get_output_port(), pose.get_input_port(1))
+    builder.ExportOutput(pose.get_output_port(), "platform_pose")
+    builder.ExportOutput(pose_rpy.get_output_port(), "platform_pose_rpy")
+
+
 def make_cueing_filter(parameters: CueingParameters | None = None, *, time_step: float,
-                       home_position) -> Diagram:
+                       home_position: np.ndarray | list[float]) -> Diagram:
     """The classical washout filter as a discrete-time Diagram of Drake primitives (period
     ``time_step``, the loop's; no Python runs per step): from the vehicle's motion at the head
     to the platform's pose in the base frame, absolute (``home_position`` + the cue's offset),
@@ -363,102 +496,12 @@ def make_cueing_filter(parameters: CueingParameters | None = None, *, time_step:
     p = parameters if parameters is not None else CueingParameters()
     h = _check_time_step(time_step)
     home = _check_home(home_position)
-    g = p.gravity
     builder = DiagramBuilder()
-
-    def add(name, system):
-        return builder.AddNamedSystem(name, system)
-
-
-    # 1. Rotational channel.
-    rotational_input = np.zeros((3, 6))
-    rotational_input[:, 3:] = np.diag(p.rotational_scale)
-    rot_scale = add("rotational_scale", MatrixGain(rotational_input))
-    rot_limit = add("rotational_limit", Saturation(-np.array(p.rotational_limit),
-                                                   np.array(p.rotational_limit)))
-    rot_filter = add("rotational_filter", _discrete_bank(
-        [([1.0, 2.0 * z * w, w * w], [[0.0, 1.0]])
-         for w, z in zip(p.rotational_frequency, p.rotational_damping)], h))
-    builder.ExportInput(rot_scale.get_input_port(), "vehicle_motion")
-    builder.Connect(rot_scale.get_output_port(), rot_limit.get_input_port())
-    builder.Connect(rot_limit.get_output_port(), rot_filter.get_input_port())
-
-    # 2. Tilt coordination: (roll target from f_y, pitch target from -f_x), in units of g.
-    tilt_input = np.zeros((2, 6))
-    tilt_input[0, 1] = p.tilt_gain / g
-    tilt_input[1, 0] = -p.tilt_gain / g
-    tilt_scale = add("tilt_scale", MatrixGain(tilt_input))
-    w, z = p.tilt_frequency, p.tilt_damping
-    tilt_lowpass = add("tilt_lowpass", _discrete_bank(
-        [([1.0, 2.0 * z * w, w * w], [[w * w, 0.0]])] * 2, h))
-    sine_limit = math.sin(math.radians(p.tilt_limit_deg))
-    tilt_limit = add("tilt_limit", Saturation(np.full(2, -sine_limit), np.full(2, sine_limit)))
-    tilt_target = add("tilt_target", _asin_system(2))
-    step_limit = math.radians(p.tilt_rate_limit_deg_s) * h
-    tilt_error = add("tilt_error", Adder(2, 2))
-    tilt_negate = add("tilt_negate", Gain(-1.0, 2))
-    tilt_step = add("tilt_rate_limit", Saturation(np.full(2, -step_limit),
-                                                   np.full(2, step_limit)))
-    tilt = add("tilt", LinearSystem(np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), h))
-    builder.ConnectInput("vehicle_motion", tilt_scale.get_input_port())
-    builder.Connect(tilt_scale.get_output_port(), tilt_lowpass.get_input_port())
-    builder.Connect(tilt_lowpass.get_output_port(), tilt_limit.get_input_port())
-    builder.Connect(tilt_limit.get_output_port(), tilt_target.get_input_port())
-    builder.Connect(tilt_target.get_output_port(), tilt_error.get_input_port(0))
-    builder.Connect(tilt.get_output_port(), tilt_negate.get_input_port())
-    builder.Connect(tilt_negate.get_output_port(), tilt_error.get_input_port(1))
-    builder.Connect(tilt_error.get_output_port(), tilt_step.get_input_port())
-    builder.Connect(tilt_step.get_output_port(), tilt.get_input_port())
-
-    # 3. Attitude = rotational + tilt.
-    tilt_to_attitude = add("tilt_to_attitude", MatrixGain(np.eye(3, 2)))
-    attitude = add("attitude", Adder(2, 3))
-    builder.Connect(tilt.get_output_port(), tilt_to_attitude.get_input_port())
-    builder.Connect(rot_filter.get_output_port(), attitude.get_input_port(0))
-    builder.Connect(tilt_to_attitude.get_output_port(), attitude.get_input_port(1))
-
-    # 4. Translational channel.
-    residual_in = add("motion_and_attitude", Multiplexer([6, 3]))
-    residual = add("gravity_residual", _gravity_residual_system(g))
-    trans_scale = add("translational_scale", MatrixGain(np.diag(p.translational_scale)))
-    trans_limit = add("translational_limit", Saturation(-np.array(p.translational_limit),
-                                                        np.array(p.translational_limit)))
-    rotate_in = add("force_and_attitude", Multiplexer([3, 3]))
-    rotate = add("to_base_frame", _rotate_to_base_system())
-    trans_filter = add("translational_filter", _discrete_bank(
-        [(translational_filter_denominator(w, z, b), [[0.0, 1.0, 0.0]])
-         for w, z, b in zip(p.translational_frequency, p.translational_damping,
-                            p.translational_washout)], h))
-    builder.ConnectInput("vehicle_motion", residual_in.get_input_port(0))
-    builder.Connect(attitude.get_output_port(), residual_in.get_input_port(1))
-    builder.Connect(residual_in.get_output_port(), residual.get_input_port())
-    builder.Connect(residual.get_output_port(), trans_scale.get_input_port())
-    builder.Connect(trans_scale.get_output_port(), trans_limit.get_input_port())
-    builder.Connect(trans_limit.get_output_port(), rotate_in.get_input_port(0))
-    builder.Connect(attitude.get_output_port(), rotate_in.get_input_port(1))
-    builder.Connect(rotate_in.get_output_port(), rotate.get_input_port())
-    builder.Connect(rotate.get_output_port(), trans_filter.get_input_port())
-
-    # 5. Pose.
-    offset_and_attitude = add("offset_and_attitude", Multiplexer([3, 3]))
-    pose_rpy = add("pose_rpy", AffineSystem(
-        A=np.zeros((0, 0)), B=np.zeros((0, 6)), f0=np.zeros(0), C=np.zeros((6, 0)),
-        D=np.eye(6), y0=np.concatenate([home, np.zeros(3)])))
-    position = add("position", AffineSystem(
-        A=np.zeros((0, 0)), B=np.zeros((0, 3)), f0=np.zeros(0), C=np.zeros((3, 0)),
-        D=np.eye(3), y0=home))
-    quaternion = add("quaternion", _quaternion_system())
-    pose = add("pose", Multiplexer([3, 4]))
-    builder.Connect(trans_filter.get_output_port(), offset_and_attitude.get_input_port(0))
-    builder.Connect(attitude.get_output_port(), offset_and_attitude.get_input_port(1))
-    builder.Connect(offset_and_attitude.get_output_port(), pose_rpy.get_input_port())
-    builder.Connect(trans_filter.get_output_port(), position.get_input_port())
-    builder.Connect(attitude.get_output_port(), quaternion.get_input_port())
-    builder.Connect(position.get_output_port(), pose.get_input_port(0))
-    builder.Connect(quaternion.get_output_port(), pose.get_input_port(1))
-
-    builder.ExportOutput(pose.get_output_port(), "platform_pose")
-    builder.ExportOutput(pose_rpy.get_output_port(), "platform_pose_rpy")
+    rotational = _add_rotational_channel(builder, parameters=p, time_step=h)
+    tilt = _add_tilt_channel(builder, parameters=p, time_step=h)
+    attitude = _add_attitude(builder, rotational=rotational, tilt=tilt)
+    offset = _add_translational_channel(builder, parameters=p, time_step=h, attitude=attitude)
+    _add_pose(builder, home=home, offset=offset, attitude=attitude)
     diagram = builder.Build()
     diagram.set_name("cueing_filter")
     return diagram
@@ -475,16 +518,17 @@ class CueingRun:
     pose_rpy: np.ndarray
 
     @property
-    def position(self):
+    def position(self) -> np.ndarray:
         return self.pose[:, :3]
 
     @property
-    def quaternion(self):
+    def quaternion(self) -> np.ndarray:
         return self.pose[:, 3:]
 
 
-def simulate_cueing(time, vehicle_motion, parameters: CueingParameters | None = None, *,
-                    time_step: float, home_position) -> CueingRun:
+def simulate_cueing(time: np.ndarray, vehicle_motion: np.ndarray,
+                    parameters: CueingParameters | None = None, *, time_step: float,
+                    home_position: np.ndarray | list[float]) -> CueingRun:
     """Runs the filter alone (Drake's Simulator) on a sampled vehicle motion: ``time`` (N,)
     from 0 on the grid k·``time_step`` (``gsp_drake.cueing.motion_csv.resample`` gives it) and
     ``vehicle_motion`` (N, 6). The input reaches the filter through a first-order hold of the
@@ -523,7 +567,7 @@ def simulate_cueing(time, vehicle_motion, parameters: CueingParameters | None = 
                      pose=_on_grid(pose, grid), pose_rpy=_on_grid(rpy, grid))
 
 
-def _on_grid(log, grid):
+def _on_grid(log: VectorLog, grid: np.ndarray) -> np.ndarray:
     """The log's samples, one per step at t_k (checked: a missing or extra step is a bug)."""
     times, data = log.sample_times(), log.data().T
     if len(times) != len(grid) or not np.allclose(times, grid, rtol=0.0,

@@ -4,8 +4,10 @@ the figures of one manoeuvre (excursion, margins, perceived errors) in one call.
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gsp_drake.cueing.motion_csv import VehicleMotion, resample
 from gsp_drake.cueing.vestibular import perception_errors, platform_motion
@@ -26,17 +28,18 @@ class StrokeMargins:
     limit or past it)."""
 
     min_margin_m: float
-    min_margin_per_leg_m: tuple
+    min_margin_per_leg_m: tuple[float, ...]
     worst_leg: int
     worst_time_s: float
-    stroke_events: list
+    stroke_events: list[dict[str, Any]]
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
+        """The fields, JSON-ready."""
         return dataclasses.asdict(self) | {"min_margin_per_leg_m":
                                            list(self.min_margin_per_leg_m)}
 
 
-def stroke_margins(time, position, quaternion, *,
+def stroke_margins(time: ArrayLike, position: ArrayLike, quaternion: ArrayLike, *,
                    geometry: GspGeometry | None = None) -> StrokeMargins:
     """Stroke margins of the poses (position (N, 3), unit quaternion (N, 4)) at ``time``
     (N,), by inverse kinematics of ``geometry`` (default: Table 1)."""
@@ -60,6 +63,7 @@ def stroke_margins(time, position, quaternion, *,
 
 
 def run_margins(run: CueingRun, geometry: GspGeometry | None = None) -> StrokeMargins:
+    """``stroke_margins`` of a cueing run's poses."""
     return stroke_margins(run.time, run.position, run.quaternion, geometry=geometry)
 
 
@@ -79,7 +83,7 @@ class WorkspaceScale:
     runs: int
 
 
-def _check_positive(name, value, *, allow_zero=False):
+def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -108,7 +112,7 @@ def workspace_scale(motion: VehicleMotion, *, parameters: CueingParameters | Non
     grid = resample(motion, time_step)
     runs = 0
 
-    def worst(factor):
+    def worst(factor: float) -> float:
         nonlocal runs
         runs += 1
         run = simulate_cueing(grid.time, grid.samples,
@@ -135,7 +139,8 @@ def workspace_scale(motion: VehicleMotion, *, parameters: CueingParameters | Non
 
 def evaluate_cueing(motion: VehicleMotion, *, parameters: CueingParameters | None = None,
                     time_step: float, geometry: GspGeometry | None = None,
-                    head_offset=(0.0, 0.0, 0.0), max_lag: float = 5.0) -> dict:
+                    head_offset: ArrayLike = (0.0, 0.0, 0.0), max_lag: float = 5.0
+                    ) -> dict[str, Any]:
     """One manoeuvre through the filter alone (the commanded poses, i.e. a platform that
     tracks them exactly): peak excursion from home (m) and attitude (deg), stroke margins,
     and the perceived errors of the platform's motion (``platform_motion`` of the poses, the

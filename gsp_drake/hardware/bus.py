@@ -42,14 +42,17 @@ class Bus:
     ``handle(timeout_ms)`` (delivers everything that has arrived, waiting up to
     ``timeout_ms`` for the first; returns how many) over ``url``, or over ``drake_lcm``."""
 
-    def __init__(self, url: str | None = None, *, drake_lcm: DrakeLcm | None = None):
-        if (url is None) == (drake_lcm is None):
+    def __init__(self, url: str | None = None, *, drake_lcm: DrakeLcm | None = None) -> None:
+        if url is not None and drake_lcm is None:
+            self.url: str = url  # "" is LCM's default bus
+        elif url is None and drake_lcm is not None:
+            self.url = drake_lcm.get_lcm_url()
+        else:
             raise ValueError("give a bus URL or a DrakeLcm, not both or neither")
         self._drake = drake_lcm
         self._lcms: dict[str, lcm.LCM] = {}  # one per channel URL (UDP)
         self._reading: list[lcm.LCM] = []  # those with a subscription
-        self._subscriptions = []
-        self.url = url or drake_lcm.get_lcm_url()
+        self._subscriptions: list[lcm.LCMSubscription] = []
 
     def _lcm(self, channel: str) -> lcm.LCM:
         url = channel_url(self.url, channel)
@@ -57,7 +60,8 @@ class Bus:
             self._lcms[url] = lcm.LCM(url)
         return self._lcms[url]
 
-    def subscribe(self, channel: str, handler: Callable[[bytes], None]):
+    def subscribe(self, channel: str, handler: Callable[[bytes], None]) -> None:
+        """Calls ``handler(data)`` with each message of ``channel`` that ``handle`` delivers."""
         if self._drake is not None:
             self._drake.Subscribe(channel, handler)
             return
@@ -68,13 +72,16 @@ class Bus:
         if bus not in self._reading:
             self._reading.append(bus)
 
-    def publish(self, channel: str, data: bytes):
+    def publish(self, channel: str, data: bytes) -> None:
+        """Sends ``data`` on ``channel``."""
         if self._drake is not None:
             self._drake.Publish(channel, data)
         else:
             self._lcm(channel).publish(channel, data)
 
     def handle(self, timeout_ms: int = 0) -> int:
+        """Delivers every message that has arrived, waiting up to ``timeout_ms`` for the
+        first; returns how many."""
         if self._drake is not None:
             return self._drake.HandleSubscriptions(timeout_ms)
         handled = 0

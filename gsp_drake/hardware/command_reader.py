@@ -28,7 +28,7 @@ import collections
 import numpy as np
 
 from gsp_drake.hardware.gate import CANDIDATE_SIZE, COUNTS
-from gsp_drake.hardware.messages import MODE_HOLD, MODE_STOP, decode_command, utime_of
+from gsp_drake.hardware.messages import MODE_HOLD, MODE_STOP, Command, decode_command, utime_of
 from gsp_drake.lcmtypes import lcmt_gsp_status
 
 _REASON_COUNT = {"another type": "refused_malformed", "malformed": "refused_malformed",
@@ -43,7 +43,7 @@ class CommandReader:
     the candidate for the gate (``candidate[0]`` 1 if there is a new one)."""
 
     def __init__(self, *, key: bytes | None, session: int, period: float, max_rate: int,
-                 release_cycles: int):
+                 release_cycles: int) -> None:
         if max_rate < 1:
             raise ValueError(f"max_rate must be >= 1, got {max_rate!r}")
         self.key = key
@@ -61,7 +61,8 @@ class CommandReader:
         self.last_valid_cycle = -1  # the cycle the owner's last valid command was read in
         self._inbox: collections.deque[bytes] = collections.deque()
         self._arrived = 0  # in this cycle's budget
-        self._waiting: list = []  # valid commands not yet due, in arrival order
+        # valid commands not yet due, in arrival order
+        self._waiting: list[Command] = []
         self._newest_sequence = -1  # of the command last chosen
         self.candidate = np.zeros(CANDIDATE_SIZE)
         self.flags = 0  # bits for the gate's decision of this cycle
@@ -70,7 +71,7 @@ class CommandReader:
         self.hold_releases = True
         self.status_flags = 0  # bits for the next status (refusals since the last one)
 
-    def on_message(self, data: bytes):
+    def on_message(self, data: bytes) -> None:
         """The bus's handler: keeps the message for the next read, or drops it (counted) once
         ``max_rate`` have come in this cycle."""
         self.received += 1
@@ -80,11 +81,11 @@ class CommandReader:
         self._arrived += 1
         self._inbox.append(data)
 
-    def new_cycle(self):
+    def new_cycle(self) -> None:
         """Opens the next cycle's budget of ``max_rate`` messages."""
         self._arrived = 0
 
-    def _refuse(self, count: str, reason: str):
+    def _refuse(self, count: str, reason: str) -> None:
         self.counts[count] += 1
         self.counts["refused_total"] += 1
         self.refused_by_reason[reason] = self.refused_by_reason.get(reason, 0) + 1
@@ -123,7 +124,7 @@ class CommandReader:
         self.status_flags |= self.flags
         return candidate
 
-    def _check(self, data: bytes, published: int):
+    def _check(self, data: bytes, published: int) -> None:
         command, why = decode_command(data, self.key)
         if command is None:
             self._refuse(_REASON_COUNT[why], why)

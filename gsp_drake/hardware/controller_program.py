@@ -23,6 +23,7 @@ the tag.
 
 import dataclasses
 import time
+from typing import Any
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -30,6 +31,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from gsp_drake.control.base import LegController
 from gsp_drake.errors import ControllerFailure
+from gsp_drake.geometry import GspGeometry
 from gsp_drake.hardware.bus import Bus
 from gsp_drake.hardware.messages import (
     COMMAND_CHANNEL,
@@ -42,12 +44,10 @@ from gsp_drake.hardware.messages import (
     utime_of,
 )
 from gsp_drake.hardware.timing import Timing, timing_from
-from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.lcmtypes import lcmt_gsp_status
 from gsp_drake.metrics import tracking_metrics
-from gsp_drake.simulation.scenarios import ScenarioConfig, run_steps
+from gsp_drake.simulation.scenarios import ScenarioConfig, desired_samples, run_steps
 from gsp_drake.stack.controller_stack import add_controller_stack
-from gsp_drake.stack.desired_trajectory import DesiredSamples
 
 
 class _Settable:
@@ -55,11 +55,11 @@ class _Settable:
     date, and the values go straight into the vector's memory (a new FixValue per status
     costs twice as much; a ``set_value`` through the BasicVector, a third more)."""
 
-    def __init__(self, fixed):
+    def __init__(self, fixed: Any) -> None:
         self._fixed = fixed
         self._values = fixed.GetMutableData().get_mutable_value().get_mutable_value()
 
-    def set_value(self, values):
+    def set_value(self, values: np.ndarray | list[float]) -> None:
         self._fixed.GetMutableData()
         self._values[:] = values
 
@@ -110,8 +110,7 @@ class ControllerNode:
         self.lcm = lcm
         self.period = scenario.time_step
         geometry = scenario.load_geometry()
-        self.desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory),
-                                               self.period, run_steps(scenario) + 1)
+        self.desired = desired_samples(scenario, geometry)
         builder = DiagramBuilder()
         self.stack = add_controller_stack(builder, scenario.stack_config(), controller,
                                           geometry=geometry, desired=self.desired,
@@ -151,9 +150,9 @@ class ControllerNode:
                        "refused_ahead": 0}
         self._faults_in_row = 0
         self.station_stopping = False
-        self.last_received = None
+        self.last_received: float | None = None
 
-    def _warm_up(self, geometry, steps: int = 50):
+    def _warm_up(self, geometry: GspGeometry, steps: int = 50) -> None:
         """Runs the stack for ``steps`` steps at home in a Context of its own, so that the
         first status is not answered late by first calls (compiled kernels loaded, caches
         allocated)."""
@@ -167,7 +166,7 @@ class ControllerNode:
             self._forces.Eval(context)
         encode_command(utime=0, status_sequence=0, leg_forces=np.zeros(6))
 
-    def _on_status(self, data):
+    def _on_status(self, data: bytes) -> None:
         self._inbox.append((data, time.perf_counter()))
 
     def poll(self, timeout_ms: int = 0) -> int:
@@ -190,21 +189,55 @@ class ControllerNode:
             self.counts["refused_unauthenticated" if why == "unauthenticated" else
                         "refused"] += 1
             return 0
+        if not self._admitted(status, received):
+            return 0
+        k = int(status.sequence)
+        self.last_received = received
+        if status.fault_bits & lcmt_gsp_status.FAULT_STOPPING:
+            self.station_stopping = True
+            return 0
+        if k >= len(self.record.time) - 1:
+            raise LinkLostError(f"a status at t = {k * self.period:.3f} s, past the scenario's "
+                                f"{self.scenario.duration:g} s (give both programs the same "
+                                "--duration)")
+        faulty = self._late_or_missing(k, received)
+        t = k * self.period  # the station's periodic time, exactly as Drake computes it
+        forces = self._step(t, status)
+        assert self.session is not None  # joined by _admitted
+        command = encode_command(utime=status.utime, status_sequence=k, leg_forces=forces,
+                                 mode=MODE_RUN, session=self.session,
+                                 controller_id=self.controller_id, key=self.key)
+        self.lcm.publish(COMMAND_CHANNEL, command)
+        published = time.perf_counter()
+        self._last_command = command
+        self.last_sequence = k
+        self._store(t, k, status, forces, published - received, published - start)
+        if faulty:
+            self._fault("late or missing statuses")
+        else:
+            self._faults_in_row = 0
+        return 1
+
+    def _admitted(self, status: lcmt_gsp_status, received: float) -> bool:
+        """Whether ``handle`` steps on an authenticated status: of the joined session (the
+        first status joins it), newer than the last one answered (a repeat is answered again
+        with the same command), and not further ahead than the time since then allows; what
+        is not is counted."""
         if self.session is None:
             self.session = status.session  # the station's session: joined
         elif status.session != self.session:
             self.counts["refused_session"] += 1  # another station's, or forged: ignored
-            return 0
+            return False
         k = int(status.sequence)
         if k == self.last_sequence:  # the station's start: status 0 again until answered
             self.counts["repeated"] += 1
             self.last_received = received
             if self._last_command:
                 self.lcm.publish(COMMAND_CHANNEL, self._last_command)
-            return 0
+            return False
         if k < self.last_sequence:
             self.counts["older"] += 1
-            return 0
+            return False
         if self.last_sequence >= 0:
             # Lost statuses (UDP) leave a gap the time since the last one explains; one
             # further ahead is not the station's (or not yet due): refused, counted.
@@ -214,15 +247,11 @@ class ControllerNode:
                                            self.period)) + 1)
             if k - self.last_sequence > allowed:
                 self.counts["refused_ahead"] += 1
-                return 0
-        self.last_received = received
-        if status.fault_bits & lcmt_gsp_status.FAULT_STOPPING:
-            self.station_stopping = True
-            return 0
-        if k >= len(self.record.time) - 1:
-            raise LinkLostError(f"a status at t = {k * self.period:.3f} s, past the scenario's "
-                                f"{self.scenario.duration:g} s (give both programs the same "
-                                "--duration)")
+                return False
+        return True
+
+    def _late_or_missing(self, k: int, received: float) -> bool:
+        """Whether status ``k`` came late or after a gap (each counted); notes its arrival."""
         # Late: more than status_expire after the status before it (the link stalled; the
         # two programs' clocks need not agree). Missing: a gap in the sequence numbers.
         faulty = False
@@ -233,7 +262,11 @@ class ControllerNode:
             self.counts["late"] += 1
             faulty = True
         self._previous_arrival = received
-        t = k * self.period  # the station's periodic time, exactly as Drake computes it
+        return faulty
+
+    def _step(self, t: float, status: lcmt_gsp_status) -> np.ndarray:
+        """The stack stepped to ``t`` on the status's legs; its leg force command. A
+        controller's failure sends hold and raises ``ControllerStoppedError``."""
         context = self.context
         self._fixed_lengths.set_value(status.leg_lengths)
         self._fixed_velocities.set_value(status.leg_velocities)
@@ -250,21 +283,10 @@ class ControllerNode:
         except ControllerFailure as failure:
             self.send_hold()
             raise ControllerStoppedError(failure) from None
-        command = encode_command(utime=status.utime, status_sequence=k, leg_forces=forces,
-                                 mode=MODE_RUN, session=self.session,
-                                 controller_id=self.controller_id, key=self.key)
-        self.lcm.publish(COMMAND_CHANNEL, command)
-        published = time.perf_counter()
-        self._last_command = command
-        self.last_sequence = k
-        self._store(t, k, status, forces, published - received, published - start)
-        if faulty:
-            self._fault("late or missing statuses")
-        else:
-            self._faults_in_row = 0
-        return 1
+        return forces
 
-    def _store(self, t, k, status, forces, latency, compute):
+    def _store(self, t: float, k: int, status: lcmt_gsp_status, forces: np.ndarray,
+               latency: float, compute: float) -> None:
         r, n = self.record, self._rows
         r.time[n], r.sequence[n], r.latency_s[n], r.compute_s[n] = t, k, latency, compute
         r.leg_lengths[n] = status.leg_lengths
@@ -274,14 +296,14 @@ class ControllerNode:
         r.fault_bits[n] = status.fault_bits
         self._rows = n + 1
 
-    def _fault(self, what):
+    def _fault(self, what: str) -> None:
         self._faults_in_row += 1
         if self._faults_in_row >= self._fault_limit:
             self.send_hold()
             raise LinkLostError(f"{self._faults_in_row} {what} in a row (status_fault_limit "
                            f"{self._fault_limit}): sent hold")
 
-    def send_hold(self):
+    def send_hold(self) -> None:
         """Asks the station to hold the platform (answering the last status answered; the
         hold also releases the session). Nothing to send before a status was answered."""
         if self.session is None or self.last_sequence < 0:
@@ -289,7 +311,7 @@ class ControllerNode:
         k = self.last_sequence
         self.lcm.publish(COMMAND_CHANNEL, self.command(k, np.zeros(6), MODE_HOLD))
 
-    def command(self, k: int, forces, mode: int) -> bytes:
+    def command(self, k: int, forces: np.ndarray, mode: int) -> bytes:
         """A command of this controller answering status ``k`` (signed)."""
         return encode_command(utime=utime_of(k, self.period), status_sequence=k,
                               leg_forces=forces, mode=mode, session=self.session or 0,
@@ -306,7 +328,7 @@ class ControllerNode:
         from the first answered status to the last; missed: statuses never received."""
         rows = self.rows()
         cycles = int(rows.sequence[-1] - rows.sequence[0] + 1) if len(rows.sequence) else 0
-        notes = {f"statuses_{key}": value for key, value in self.counts.items()}
+        notes: dict[str, Any] = {f"statuses_{key}": value for key, value in self.counts.items()}
         notes["controller_id"] = f"{self.controller_id & (2 ** 64 - 1):016x}"
         notes["authenticated"] = self.key is not None
         if len(rows.compute_s):

@@ -75,7 +75,9 @@ _P = ("period", "expire_cycles", "force_limit", "velocity_limit", "low", "high",
 
 
 @njit(cache=True)
-def decide(x, p, K, D, Ki, cycle, candidate, r, v, flags, new_x, force, decision):
+def decide(x: np.ndarray, p: np.ndarray, K: np.ndarray, D: np.ndarray, Ki: np.ndarray, cycle: float,
+           candidate: np.ndarray, r: np.ndarray, v: np.ndarray, flags: float, new_x: np.ndarray,
+           force: np.ndarray, decision: np.ndarray) -> None:
     """The gate at cycle ``cycle``: from the state ``x`` and the cycle's ``candidate`` (new,
     sequence, mode, forces), with the encoders ``r``, ``v`` (true lengths, velocities; a NaN
     reading gets no correction and trips nothing) and the reader's ``flags`` (bits to report:
@@ -211,7 +213,7 @@ class GateParameters:
     hold_damping_ratio: float = 1.0
     hold_integral: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         inertia = np.array(self.hold_inertia, dtype=float)
         if inertia.shape != (6, 6) or not np.all(np.isfinite(inertia)) or \
                 not np.allclose(inertia, inertia.T) or np.linalg.eigvalsh(inertia).min() <= 0:
@@ -235,6 +237,7 @@ class GateParameters:
         return int(round(self.command_expire / self.period))
 
     def vector(self) -> np.ndarray:
+        """The numbers ``decide`` reads (``_P``'s order)."""
         low, high = self.stroke_limits
         return np.array([self.period, self.expire_cycles, self.force_limit,
                          self.velocity_limit, low, high, self.stroke_margin], dtype=float)
@@ -254,7 +257,7 @@ class CommandGate:
     candidate, r, v, flags)`` computes a cycle's forces and decision (pending);
     ``commit()`` makes the pending state the gate's (when the step that applies it runs)."""
 
-    def __init__(self, parameters: GateParameters):
+    def __init__(self, parameters: GateParameters) -> None:
         self.parameters = parameters
         self._p = parameters.vector()
         self._K, self._D, self._Ki = (np.ascontiguousarray(m) for m in parameters.gains())
@@ -268,7 +271,8 @@ class CommandGate:
         decide(self.x, self._p, self._K, self._D, self._Ki, 0.0, scratch.candidate,
                np.zeros(6), np.zeros(6), 0.0, scratch.x, scratch.force, scratch.decision)
 
-    def reset(self):
+    def reset(self) -> None:
+        """The state of a run's start: nothing applied, no stop, the full stroke margin."""
         self.x[:] = 0.0
         self.x[S["applied_sequence"]] = -1.0
         self.x[S["first_protective_stop_cycle"]] = -1.0
@@ -279,13 +283,13 @@ class CommandGate:
                flags: int = 0, *, into: "GateScratch | None" = None) -> np.ndarray:
         """The forces of cycle ``cycle`` (written into ``into``'s arrays, default the gate's
         pending ones); see ``decide`` (the kernel)."""
-        target = into or self
+        target: GateScratch | CommandGate = into or self
+        new_x = self.pending if into is None else into.x
         decide(self.x, self._p, self._K, self._D, self._Ki, float(cycle), candidate, r, v,
-               float(flags), target.pending if into is None else into.x, target.force,
-               target.decision)
+               float(flags), new_x, target.force, target.decision)
         return target.force
 
-    def commit(self):
+    def commit(self) -> None:
         """The pending decision's state becomes the gate's."""
         self.x[:] = self.pending
 
@@ -301,7 +305,7 @@ class CommandGate:
 class GateScratch:
     """Arrays for a decision that is not the gate's (a status's provisional one)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.x = np.zeros(len(STATE))
         self.force = np.zeros(6)
         self.decision = np.zeros(len(DECISION))

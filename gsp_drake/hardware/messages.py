@@ -15,8 +15,10 @@ import math
 import secrets
 import struct
 import typing
+from collections.abc import Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gsp_drake.hardware.auth import TAG_BYTES, ZERO_TAG, sign, verify
 from gsp_drake.lcmtypes import lcmt_gsp_command, lcmt_gsp_status
@@ -77,7 +79,7 @@ class Command(typing.NamedTuple):
     status_sequence: int
     session: int
     controller_id: int
-    leg_forces: tuple
+    leg_forces: tuple[float, ...]
     mode: int
 
 
@@ -98,7 +100,8 @@ def decode_command(data: bytes, key: bytes | None = None) -> tuple[Command | Non
     return Command(v[0], v[1], v[2], v[3], forces, v[10]), ""
 
 
-def encode_command(*, utime: int, status_sequence: int, leg_forces, mode: int = MODE_RUN,
+def encode_command(*, utime: int, status_sequence: int, leg_forces: ArrayLike,
+                   mode: int = MODE_RUN,
                    session: int = 0, controller_id: int = 0, key: bytes | None = None
                    ) -> bytes:
     """An ``lcmt_gsp_command`` as bytes, signed with ``key`` (None: a zero tag); ValueError
@@ -122,9 +125,9 @@ class Status(typing.NamedTuple):
     utime: int
     sequence: int
     session: int
-    leg_lengths: tuple
-    leg_velocities: tuple
-    drive_currents: tuple
+    leg_lengths: tuple[float, ...]
+    leg_velocities: tuple[float, ...]
+    drive_currents: tuple[float, ...]
     fault_bits: int
     cycle_count: int
     missed_cycles: int
@@ -144,8 +147,9 @@ def decode_status(data: bytes, key: bytes | None = None) -> tuple[Status | None,
     return Status(v[0], v[1], v[2], v[3:9], v[9:15], v[15:21], v[21], v[22], v[23]), ""
 
 
-def encode_status(*, utime: int, sequence: int, session: int, leg_lengths, leg_velocities,
-                  drive_currents, fault_bits: int, cycle_count: int, missed_cycles: int = 0,
+def encode_status(*, utime: int, sequence: int, session: int, leg_lengths: Iterable[float],
+                  leg_velocities: Iterable[float], drive_currents: Iterable[float],
+                  fault_bits: int, cycle_count: int, missed_cycles: int = 0,
                   key: bytes | None = None) -> bytes:
     """An ``lcmt_gsp_status`` as bytes, signed with ``key`` (None: a zero tag); the readings
     as sequences of six floats."""
@@ -159,25 +163,28 @@ class RealtimeClock:
     its own time is a missed cycle (the station ran behind real time). Outside any Context:
     wall time is not state."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         import time
 
         self._now = time.perf_counter
-        self._start = None
+        self._start: float | None = None  # the wall time of cycle 0 (``start``)
         self._missed = 0
         self._last_cycle = -1
         self.slipped_s = 0.0
 
-    def start(self):
+    def start(self) -> None:
+        """Cycle 0 is due now."""
         self._start = self._now()
         self._missed, self._last_cycle = 0, -1
         self.slipped_s = 0.0
 
     def wall_of(self, cycle: int, period: float) -> float:
         """The wall time (``time.perf_counter``) at which ``cycle`` is due."""
+        if self._start is None:
+            raise RuntimeError("RealtimeClock.wall_of before start()")
         return self._start + self.slipped_s + cycle * period
 
-    def slip(self, seconds: float):
+    def slip(self, seconds: float) -> None:
         """Lets the station's time fall ``seconds`` behind the wall clock for good."""
         self.slipped_s += seconds
 

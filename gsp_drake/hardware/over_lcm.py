@@ -58,12 +58,12 @@ def simulate_over_lcm(scenario: ScenarioConfig, controller: LegController, *,
     node = ControllerNode(scenario, controller, lcm=node_bus, controller_name=controller_name,
                           realtime=False, key=key, controller_id=controller_id)
 
-    def pump():
+    def pump() -> None:
         # memq: one bus delivers the station's commands and the controller's statuses; UDP:
         # the controller's own sockets, and the station's are read by its start.
         node.poll(5 if udp else 0)
 
-    def exchange(k):
+    def exchange(k: int) -> None:
         """Over UDP: waits for the status k to reach the controller and its answer to reach
         the station's socket (each end has its own)."""
         deadline = time.monotonic() + timeout

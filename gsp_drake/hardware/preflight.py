@@ -28,6 +28,7 @@ import socket
 import struct
 import sys
 import tempfile
+from collections.abc import Iterable, Iterator
 
 LCM_DEFAULT_URL = "udpm://239.255.76.67:7667?ttl=0"  # LCM's own, for an empty URL
 LCM_DEFAULT_GROUP, LCM_DEFAULT_PORT = "239.255.76.67", 7667
@@ -159,9 +160,10 @@ def check_cpus(*cpus: int | None, **options: int | None) -> None:
                              f"{describe_cpus(allowed)})")
 
 
-def describe_cpus(cpus) -> str:
+def describe_cpus(cpus: Iterable[int]) -> str:
     """A set of CPUs in words: "CPU 0", "CPUs 0-1", "CPUs 0, 2-5, 7"."""
-    ordered, runs = sorted(cpus), []
+    ordered = sorted(cpus)
+    runs: list[list[int]] = []
     for cpu in ordered:
         if runs and cpu == runs[-1][1] + 1:
             runs[-1][1] = cpu
@@ -171,26 +173,26 @@ def describe_cpus(cpus) -> str:
     return f"CPU {text}" if len(ordered) == 1 else f"CPUs {text}"
 
 
-def _allowed_cpus():
+def _allowed_cpus() -> set[int]:
     if hasattr(os, "sched_getaffinity"):
         return os.sched_getaffinity(0)
     return set(range(os.cpu_count() or 1))
 
 
-def _address(hex_text):
+def _address(hex_text: str) -> int:
     """An address of ``/proc/net/route`` (the kernel's u32 in host byte order, as hex) as
     the integer of its dotted form."""
     return int.from_bytes(struct.pack("=I", int(hex_text, 16)), "big")
 
 
-def _udpm_group(url, where):
+def _udpm_group(url: str, where: str) -> tuple[str, int] | None:
     """(group, port) of a ``udpm://`` URL whose group is an IPv4 address; None for another
     provider or a group that is no address at all (LCM's open says what is wrong). Refuses a
     unicast group, which LCM would try to join."""
     if not url.startswith("udpm://"):
         return None
     host_port = url[len("udpm://"):].split("?", 1)[0]
-    host, _, port = host_port.partition(":")
+    host, _, port_text = host_port.partition(":")
     try:
         group = ipaddress.IPv4Address(host or LCM_DEFAULT_GROUP)
     except ValueError:
@@ -199,13 +201,13 @@ def _udpm_group(url, where):
         raise ValueError(f"{where}: {group} is not a multicast group (224.0.0.0 to "
                          f"239.255.255.255): use e.g. {LCM_DEFAULT_URL}")
     try:
-        port = int(port) if port else LCM_DEFAULT_PORT
+        port = int(port_text) if port_text else LCM_DEFAULT_PORT
     except ValueError:
         port = LCM_DEFAULT_PORT  # LCM refuses it at open, by name
     return str(group), port if 0 < port < 65536 else LCM_DEFAULT_PORT
 
 
-def _kernel_routes(group, port):
+def _kernel_routes(group: str, port: int) -> bool:
     """Whether the kernel has a route for ``group``: a UDP socket's ``connect`` looks it up
     and sends nothing (LCM checks the same way at open)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
@@ -218,11 +220,12 @@ def _kernel_routes(group, port):
     return True
 
 
-def _open_with_lcm(url, where, group_and_port):
+def _open_with_lcm(url: str, where: str, group_and_port: tuple[str, int] | None) -> None:
     """Opens and closes ``lcm.LCM(url)``, its stderr captured: its error, or a warning it
     printed while opening, is a refusal quoting it."""
     import lcm
 
+    failure: BaseException | None
     with _c_stderr_captured() as said:
         try:
             handle = lcm.LCM(url)
@@ -251,11 +254,11 @@ def _open_with_lcm(url, where, group_and_port):
 
 
 @contextlib.contextmanager
-def _c_stderr_captured():
+def _c_stderr_captured() -> Iterator[list[str]]:
     """File descriptor 2 into a temporary file for the block (LCM's C code prints there);
     yields a list that holds what was printed once the block is done. Another thread's
     writes in that time land there too: run it before any starts."""
-    said = []
+    said: list[str] = []
     sys.stderr.flush()
     saved = os.dup(2)
     try:

@@ -21,6 +21,8 @@ import dataclasses
 import gc
 import os
 import threading
+from collections.abc import Iterator
+from typing import Any
 
 WAIT_MODES = ("sleep", "yield", "spin")
 
@@ -56,7 +58,7 @@ class RealtimeSettings:
         """Whether the loop spins without yielding (``wait`` "spin")."""
         return self.wait == "spin"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("cpu", "helper_cpu"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int)
@@ -94,47 +96,21 @@ def context_switches() -> dict[str, int]:
 
 
 @contextlib.contextmanager
-def realtime_settings(settings: RealtimeSettings):
+def realtime_settings(settings: RealtimeSettings) -> Iterator[dict[str, Any]]:
     """Applies ``settings`` for the block: ``cpu`` to the calling thread, ``helper_cpu`` to
     the others, ``priority`` to every thread of the process (the module's docstring says
     why); yields what was applied (a dict: what the OS refused is said, not raised: a loop
     runs without it). Restores the previous state after, and adds to the dict the loop's
     ``voluntary_switches`` and ``involuntary_switches`` inside the block (``context_switches``:
     how often it waited, how often it was preempted)."""
-    applied = {"cpu": None, "helper_cpu": None, "priority": None, "gc": settings.gc}
+    applied: dict[str, Any] = {"cpu": None, "helper_cpu": None, "priority": None,
+                               "gc": settings.gc}
     me = threading.get_native_id()
-    schedule = {}
-    for tid in _threads() if settings.priority is not None else []:
-        try:
-            schedule[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
-        except OSError:  # a thread that ended meanwhile
-            pass
+    schedule = _saved_schedules(settings)
     affinity = os.sched_getaffinity(0)
-    for name in ("cpu", "helper_cpu"):
-        cpu = getattr(settings, name)
-        if cpu is not None and cpu not in affinity:
-            raise ValueError(f"{name} = {cpu}: this process may run on CPUs "
-                             f"{sorted(affinity)} only")
-    helpers = {}
-    for tid in _threads() if settings.helper_cpu is not None else []:
-        if tid != me:
-            try:
-                helpers[tid] = os.sched_getaffinity(tid)
-                os.sched_setaffinity(tid, {settings.helper_cpu})
-            except OSError:  # ended meanwhile
-                helpers.pop(tid, None)
-    # Not on the CPU of this loop if it spins without yielding: batch threads would wait for
-    # it forever.
-    batch = settings.helper_batch and settings.priority is None and \
-        not (settings.wait == "spin" and settings.helper_cpu == settings.cpu) and \
-        hasattr(os, "SCHED_BATCH")
-    policies = {}
-    for tid in helpers if batch else []:
-        try:
-            policies[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
-            os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
-        except OSError:  # ended meanwhile, or not permitted
-            policies.pop(tid, None)
+    _check_cpus(settings, affinity)
+    helpers = _pin_helpers(settings, me)
+    policies = _batch_helpers(settings, helpers)
     if settings.helper_cpu is not None:
         applied["helper_cpu"] = settings.helper_cpu
         applied["helper_policy"] = "batch" if policies else "normal"
@@ -142,13 +118,7 @@ def realtime_settings(settings: RealtimeSettings):
         os.sched_setaffinity(0, {settings.cpu})
         applied["cpu"] = settings.cpu
     if settings.priority is not None:
-        try:
-            for tid in schedule:  # the helper threads above the loop, so they preempt it
-                priority = settings.priority if tid == me else min(settings.priority + 1, 99)
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-            applied["priority"] = settings.priority
-        except PermissionError as error:
-            applied["priority"] = f"refused by the OS ({error.strerror})"
+        applied["priority"] = _apply_priority(settings.priority, schedule, me)
     gc_was_enabled = gc.isenabled()
     if settings.gc == "freeze":
         gc.collect()
@@ -165,20 +135,97 @@ def realtime_settings(settings: RealtimeSettings):
             gc.unfreeze()
             if gc_was_enabled:
                 gc.enable()
-        for tid, (policy, param) in schedule.items():
+        _restore(settings, affinity=affinity, schedule=schedule, helpers=helpers,
+                 policies=policies)
+
+
+_Policies = dict[int, tuple[int, "os.sched_param"]]  # a thread's scheduling policy and its param
+
+
+def _saved_schedules(settings: RealtimeSettings) -> _Policies:
+    """Every thread's scheduling policy, to restore (only when ``priority`` changes it)."""
+    schedule = {}
+    for tid in _threads() if settings.priority is not None else []:
+        try:
+            schedule[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
+        except OSError:  # a thread that ended meanwhile
+            pass
+    return schedule
+
+
+def _check_cpus(settings: RealtimeSettings, affinity: set[int]) -> None:
+    """ValueError if ``cpu`` or ``helper_cpu`` is a CPU this process may not run on."""
+    for name in ("cpu", "helper_cpu"):
+        cpu = getattr(settings, name)
+        if cpu is not None and cpu not in affinity:
+            raise ValueError(f"{name} = {cpu}: this process may run on CPUs "
+                             f"{sorted(affinity)} only")
+
+
+def _pin_helpers(settings: RealtimeSettings, me: int) -> dict[int, set[int]]:
+    """Pins every thread but ``me`` to ``helper_cpu``; returns their previous affinities."""
+    helpers: dict[int, set[int]] = {}
+    cpu = settings.helper_cpu
+    if cpu is None:
+        return helpers
+    for tid in _threads():
+        if tid != me:
             try:
-                os.sched_setscheduler(tid, policy, param)
+                helpers[tid] = os.sched_getaffinity(tid)
+                os.sched_setaffinity(tid, {cpu})
             except OSError:  # ended meanwhile
-                pass
-        if settings.cpu is not None:
-            os.sched_setaffinity(0, affinity)
-        for tid, mask in helpers.items():
-            try:
-                os.sched_setaffinity(tid, mask)
-            except OSError:  # ended meanwhile
-                pass
-        for tid, (policy, param) in policies.items():
-            try:
-                os.sched_setscheduler(tid, policy, param)
-            except OSError:  # ended meanwhile
-                pass
+                helpers.pop(tid, None)
+    return helpers
+
+
+def _batch_helpers(settings: RealtimeSettings, helpers: dict[int, set[int]]) -> _Policies:
+    """Puts the pinned helper threads under SCHED_BATCH (``helper_batch``, outside
+    SCHED_FIFO); returns the policies of those it changed."""
+    # Not on the CPU of this loop if it spins without yielding: batch threads would wait for
+    # it forever.
+    batch = settings.helper_batch and settings.priority is None and \
+        not (settings.wait == "spin" and settings.helper_cpu == settings.cpu) and \
+        hasattr(os, "SCHED_BATCH")
+    policies = {}
+    for tid in helpers if batch else []:
+        try:
+            policies[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
+            os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:  # ended meanwhile, or not permitted
+            policies.pop(tid, None)
+    return policies
+
+
+def _apply_priority(priority: int, schedule: _Policies, me: int) -> int | str:
+    """Every thread of ``schedule`` under SCHED_FIFO, the helpers one above the loop ``me``;
+    returns the priority, or why the OS refused it."""
+    try:
+        for tid in schedule:  # the helper threads above the loop, so they preempt it
+            level = priority if tid == me else min(priority + 1, 99)
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(level))
+        return priority
+    except PermissionError as error:
+        return f"refused by the OS ({error.strerror})"
+
+
+def _restore(settings: RealtimeSettings, *, affinity: set[int], schedule: _Policies,
+             helpers: dict[int, set[int]], policies: _Policies) -> None:
+    """Puts back the scheduling policies, the loop's affinity and the helpers' affinities
+    and policies saved before the block."""
+    for tid, (policy, param) in schedule.items():
+        try:
+            os.sched_setscheduler(tid, policy, param)
+        except OSError:  # ended meanwhile
+            pass
+    if settings.cpu is not None:
+        os.sched_setaffinity(0, affinity)
+    for tid, mask in helpers.items():
+        try:
+            os.sched_setaffinity(tid, mask)
+        except OSError:  # ended meanwhile
+            pass
+    for tid, (policy, param) in policies.items():
+        try:
+            os.sched_setscheduler(tid, policy, param)
+        except OSError:  # ended meanwhile
+            pass

@@ -25,7 +25,9 @@ and the refusals since status k-1.
 import dataclasses
 import os
 import time
+import typing
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from pydrake.lcm import DrakeLcm
@@ -55,22 +57,21 @@ from gsp_drake.hardware.messages import (
     utime_of,
 )
 from gsp_drake.hardware.timing import Timing, timing_from
-from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.lcmtypes import lcmt_gsp_status
 from gsp_drake.model.dynamics import make_leg_space_model
 from gsp_drake.model.plant import GspPlant
-from gsp_drake.simulation.closed_loop import (
-    Run,
-    check_within_stroke,
-    collect_signals,
-    scenario_drives,
+from gsp_drake.simulation.closed_loop import Run, check_within_stroke, collect_signals
+from gsp_drake.simulation.scenarios import (
+    HardwareLinkConfig,
+    ScenarioConfig,
+    desired_samples,
+    run_steps,
 )
-from gsp_drake.simulation.scenarios import ScenarioConfig, run_steps
 from gsp_drake.stack.desired_trajectory import DesiredSamples
 from gsp_drake.station.builder import LOOP_GAP_LIMIT_M, Station, add_station
 from gsp_drake.station.context import station_context
 from gsp_drake.station.disturbance import PlatformDisturbance
-from gsp_drake.station.drives.config import DriveParameters
+from gsp_drake.station.drives.config import Drive
 from gsp_drake.station.loggers import add_station_loggers
 
 HANDSHAKE_PERIOD_S = 0.02
@@ -124,23 +125,24 @@ class HardwareStation:
                                random_seed=self.scenario.random_seed)
 
 
-def hold_inertia(geometry: GspGeometry, drives: DriveParameters | None) -> np.ndarray:
+def hold_inertia(geometry: GspGeometry, drive: Drive) -> np.ndarray:
     """The leg-space inertia the hold's gains are shaped by: the nominal model's at home
-    (within 15 % of the true one over Case 2), plus the drives' reflected inertia on each
-    leg, as a drive would be tuned at commissioning."""
+    (within 15 % of the true one over Case 2) with what the legs' ``drive`` adds to it
+    (``hold_inertia``: an electric drive's reflected inertia on each leg), as a drive would
+    be tuned at commissioning."""
     A = make_leg_space_model(geometry).evaluate(
         geometry.home_position, geometry.home_quaternion, np.zeros(6)).A
-    if drives is not None:
-        A = A + drives.reflected_inertia_kg * np.eye(6)
+    A = drive.hold_inertia(A)
     return 0.5 * (A + A.T)
 
 
-def gate_parameters(scenario: ScenarioConfig, geometry: GspGeometry) -> GateParameters:
-    """The gate's numbers from the scenario's ``hardware`` section and the platform."""
-    link = scenario.hardware
+def gate_parameters(link: HardwareLinkConfig, *, time_step: float, geometry: GspGeometry,
+                    drive: Drive) -> GateParameters:
+    """The gate's numbers from a scenario's ``hardware`` section ``link``, the loop's
+    ``time_step``, the platform and the legs' drive."""
     return GateParameters(
-        period=scenario.time_step, command_expire=link.command_expire,
-        hold_inertia=hold_inertia(geometry, scenario_drives(scenario)),
+        period=time_step, command_expire=link.command_expire,
+        hold_inertia=hold_inertia(geometry, drive),
         hold_frequency=link.hold_frequency, hold_damping_ratio=link.hold_damping_ratio,
         hold_integral=link.hold_integral, stroke_limits=tuple(geometry.stroke_limits),
         force_limit=link.force_limit if link.force_limit is not None else
@@ -156,13 +158,10 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm | None = N
     ``Bus``); ``realtime``: count the cycles it runs behind the wall clock
     (``missed_cycles`` in each status)."""
     geometry = scenario.load_geometry()
-    h = scenario.time_step
-    desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory), h,
-                                      run_steps(scenario) + 1)
+    desired = desired_samples(scenario, geometry)
     check_within_stroke(desired, geometry, scenario)
     builder = DiagramBuilder()
-    station = add_station(builder, scenario.station_config(), geometry=geometry,
-                          drives=scenario_drives(scenario))
+    station = add_station(builder, scenario.station_config(), geometry=geometry)
     forces = builder.AddNamedSystem("leg_force_command", PassThrough(6))
     builder.ExportInput(forces.get_input_port(), "leg_force_command")
     builder.Connect(forces.get_output_port(), station.port("leg_force_command"))
@@ -179,19 +178,21 @@ def build_hardware_station(scenario: ScenarioConfig, *, lcm: DrakeLcm | None = N
     diagram = builder.Build()
     diagram.set_name(f"hardware_station_{scenario.name}")
     clock = RealtimeClock() if realtime else None
-    return HardwareStation(diagram, station, gate_parameters(scenario, geometry), desired,
-                           loggers, scenario, geometry, lcm, clock, key)
+    gate = gate_parameters(scenario.hardware, time_step=scenario.time_step, geometry=geometry,
+                           drive=station.drive)
+    return HardwareStation(diagram, station, gate, desired, loggers, scenario, geometry, lcm,
+                           clock, key)
 
 
 class _Settable:
     """A fixed input's vector, written in place (``GetMutableData`` marks what depends on it
     out of date; the values go straight into the vector's memory)."""
 
-    def __init__(self, fixed):
+    def __init__(self, fixed: Any) -> None:
         self._fixed = fixed
         self.values = fixed.GetMutableData().get_mutable_value().get_mutable_value()
 
-    def touch(self):
+    def touch(self) -> None:
         self._fixed.GetMutableData()
 
 
@@ -261,12 +262,12 @@ class StationRun:
     def time(self) -> float:
         return self.context.get_time()
 
-    def _read_station(self):
+    def _read_station(self) -> None:
         """The readings at the context's time, and the true leg lengths (reading + offset)."""
         self._readings[:] = self._readings_port.Eval(self.context)
         np.add(self._readings[:6], self._offsets, out=self._true_lengths)
 
-    def _status_bits(self, k: int):
+    def _status_bits(self, k: int) -> None:
         """The fault bits of status ``k``: the gate's at t_k before this cycle's answers (a
         decision from the committed state with no new command, not kept), the drives'
         current limits and the loop-closure gaps."""
@@ -282,7 +283,7 @@ class StationRun:
             bits |= lcmt_gsp_status.FAULT_LOOP_GAP
         self._bits = bits
 
-    def _publish_status(self, k: int, *, stopping: bool = False):
+    def _publish_status(self, k: int, *, stopping: bool = False) -> None:
         """Status ``k``: the readings, the bits of ``_status_bits`` and the refusals since
         the last status, signed. The cycle's last act: the controller's receive thread, woken
         by it, then runs while the station waits, not in the middle of its step."""
@@ -378,7 +379,7 @@ class StationRun:
             return False
         return True
 
-    def _note_hold(self, k: int):
+    def _note_hold(self, k: int) -> None:
         """Keeps the intervals the station held for want of a valid command (after the
         first one it applied)."""
         decision = self.gate.decision
@@ -398,7 +399,7 @@ class StationRun:
         if reason and last is None:
             self.holds.append(Hold(k * self.period, None, reason))
 
-    def log(self):
+    def log(self) -> None:
         """Samples the loggers (after the bus is read: a sample at t_k shows the command the
         step from t_k applies, and the gate's decision with it)."""
         for logger, context in self._loggers:
@@ -428,7 +429,7 @@ class StationRun:
         return True
 
     def run_realtime(self, duration: float, *, wait: str = "yield",
-                     on_step: Callable[["StationRun"], bool] | None = None):
+                     on_step: Callable[["StationRun"], bool] | None = None) -> None:
         """Runs to ``duration`` paced at real time, ending early on a stop command, a
         divergence or ``stop_requested``: cycle k (``cycle``) starts at wall time t_(k-1),
         steps to t_k, publishes status k and reads the answers to status k-1 (which had the
@@ -514,7 +515,7 @@ class StationRun:
             if hold.reason == "stop commanded" or (ended and hold.reason == "hold commanded" and
                                                    self.stop_reason == "a stop command"):
                 continue  # the owner stopped the run (holding first): as it asked
-            if ended or (hold.end_s - hold.start_s >= release and
+            if ended or (typing.cast(float, hold.end_s) - hold.start_s >= release and
                          hold.reason != "hold commanded"):
                 until = "" if ended else f" to t = {hold.end_s:.3f} s"
                 return f"held: {hold.reason} from t = {hold.start_s:.3f} s{until}"
@@ -522,7 +523,7 @@ class StationRun:
             return "held: no valid command from t = 0.000 s"
         return "ok"
 
-    def timing(self, signals) -> Timing:
+    def timing(self, signals: dict[str, np.ndarray]) -> Timing:
         """The station's view of its cycles, from the first one with a command: on time when
         it applied the answer to the previous status; late when it applied an older (still
         fresh) command; missed when it held for want of a fresh one (expired). Latency: the

@@ -9,6 +9,7 @@ Jacobian J maps [v_BPo_B; ω_BP_B] to ṙ (rows [u_iᵀ, (R b_i × u_i)ᵀ]).
 import dataclasses
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
 from gsp_drake.geometry import GspGeometry, min_leg_distances
@@ -19,6 +20,8 @@ from gsp_drake.kinematics.rotations import (
     quaternion_multiply,
     rotation_matrix,
 )
+
+_Array = NDArray[np.float64]
 
 SINGULAR_CONDITION = 1e3  # a condition number above this marks the singularity loci
 # numpy's eigvalsh is accurate to a few ε·λ_max: an eigenvalue of a positive semi-definite
@@ -42,7 +45,8 @@ class PoseKinematics:
     jacobian: np.ndarray
 
 
-def pose_kinematics(geometry: GspGeometry, positions, quaternions) -> PoseKinematics:
+def pose_kinematics(geometry: GspGeometry, positions: ArrayLike, quaternions: ArrayLike
+                    ) -> PoseKinematics:
     """IK and the leg Jacobian of N poses in one vectorised pass."""
     positions = np.asarray(positions, float).reshape(-1, 3)
     R = rotation_matrix(np.asarray(quaternions, float).reshape(-1, 4))
@@ -51,7 +55,8 @@ def pose_kinematics(geometry: GspGeometry, positions, quaternions) -> PoseKinema
     return PoseKinematics(lengths, jacobian[..., :3], arms, jacobian)
 
 
-def joint_deflections_deg(geometry: GspGeometry, kinematics: PoseKinematics, quaternions):
+def joint_deflections_deg(geometry: GspGeometry, kinematics: PoseKinematics,
+                          quaternions: ArrayLike) -> tuple[_Array, _Array]:
     """(universal, ball) deflections (N, 6), deg: the angle between each leg and its home
     direction, at the base (in the base frame) and at the platform (in the platform frame)."""
     home_legs = geometry.home_position + geometry.platform_points - geometry.base_points
@@ -64,13 +69,15 @@ def joint_deflections_deg(geometry: GspGeometry, kinematics: PoseKinematics, qua
     return universal, ball
 
 
-def _segment_distances(geometry, kinematics, positions):
+def _segment_distances(geometry: GspGeometry, kinematics: PoseKinematics,
+                       positions: ArrayLike) -> _Array:
     """The smallest distance between any two legs' axes (segments A_i B_i), (N,)."""
     b = np.asarray(positions, float).reshape(-1, 1, 3) + kinematics.arms
     return min_leg_distances(geometry.base_points, b)
 
 
-def reachable(geometry: GspGeometry, positions, quaternions):
+def reachable(geometry: GspGeometry, positions: ArrayLike, quaternions: ArrayLike
+              ) -> NDArray[np.bool_]:
     """Which poses the platform can take (bool (N,)): every leg within its stroke and, where
     the geometry sets them, the joint deflection limits and the minimum leg distance."""
     kinematics = pose_kinematics(geometry, positions, quaternions)
@@ -87,26 +94,27 @@ def reachable(geometry: GspGeometry, positions, quaternions):
     return ok
 
 
-def condition_numbers(jacobian):
+def condition_numbers(jacobian: _Array) -> _Array:
     """2-norm condition numbers of J (N, 6, 6); inf where singular."""
     sigma = np.linalg.svd(jacobian, compute_uv=False)
     with np.errstate(divide="ignore"):
         return np.where(sigma[:, -1] > 0, sigma[:, 0] / sigma[:, -1], np.inf)
 
 
-def numerically_singular(jacobian):
+def numerically_singular(jacobian: _Array) -> NDArray[np.bool_]:
     """Which J (N, 6, 6) are singular to working precision (bool (N,)): σ_min <= 6 ε σ_max,
     numpy's rank tolerance; their inverse is round-off."""
     sigma = np.linalg.svd(jacobian, compute_uv=False)
     return sigma[:, -1] <= sigma[:, 0] * sigma.shape[-1] * np.finfo(float).eps
 
 
-def _unit_vectors(count, rng):
+def _unit_vectors(count: int, rng: np.random.Generator) -> _Array:
     d = rng.normal(size=(count, 3))
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def force_capacities(jacobian, max_leg_force, directions=None):
+def force_capacities(jacobian: ArrayLike, max_leg_force: float,
+                     directions: ArrayLike | None = None) -> tuple[_Array, _Array]:
     """(force N, moment N m) each pose (N,) can hold in every direction: with leg forces f,
     the platform wrench is Jᵀ f, so a wrench w needs f = J⁻ᵀ w; the largest pure force (moment)
     of magnitude α in direction d with every |f_i| <= f_max is f_max / max_i |J⁻ᵀ [d; 0]|_i,
@@ -126,7 +134,8 @@ def force_capacities(jacobian, max_leg_force, directions=None):
     return force, moment
 
 
-def psd_eigenvalues(matrices, round_off=ROUND_OFF_RELATIVE):
+def psd_eigenvalues(matrices: ArrayLike, round_off: float = ROUND_OFF_RELATIVE
+                    ) -> tuple[_Array, NDArray[np.bool_]]:
     """Eigenvalues (N, n), ascending, of symmetric positive semi-definite matrices (N, n, n)
     (such as the platform stiffness Jᵀ k J), and which matrices had one clamped (bool (N,)).
 
@@ -151,12 +160,13 @@ def psd_eigenvalues(matrices, round_off=ROUND_OFF_RELATIVE):
     return np.where(small, 0.0, values), np.any(small, axis=1)
 
 
-def stiffness_matrices(jacobian, leg_stiffness):
+def stiffness_matrices(jacobian: _Array, leg_stiffness: float | ArrayLike) -> _Array:
     """The platform stiffness Jᵀ k J (N, 6, 6), k the leg stiffness (N/m)."""
     return leg_stiffness * np.einsum("nki,nkj->nij", jacobian, jacobian)
 
 
-def stiffness_min_eigenvalues(jacobian, leg_stiffness):
+def stiffness_min_eigenvalues(jacobian: _Array, leg_stiffness: float | ArrayLike
+                              ) -> _Array:
     """Smallest eigenvalue of the platform stiffness Jᵀ k J (N,), k the leg stiffness (N/m);
     0.0 where it is within round-off of zero (``psd_eigenvalues``)."""
     return psd_eigenvalues(stiffness_matrices(jacobian, leg_stiffness))[0][:, 0]
@@ -164,6 +174,9 @@ def stiffness_min_eigenvalues(jacobian, leg_stiffness):
 
 @dataclasses.dataclass
 class SingularPose:
+    """What ``nearest_singular_pose`` found: the pose, how far from the start, its
+    condition number and whether the search succeeded."""
+
     position: np.ndarray
     quaternion: np.ndarray
     distance: float  # |Δp| (m) + |Δθ| (rad) from the start
@@ -171,7 +184,8 @@ class SingularPose:
     converged: bool  # SLSQP succeeded and reached SINGULAR_SEARCH_CONDITION
 
 
-def nearest_singular_pose(geometry: GspGeometry, position, quaternion):
+def nearest_singular_pose(geometry: GspGeometry, position: ArrayLike, quaternion: ArrayLike
+                          ) -> SingularPose:
     """The singular pose (σ_min(J) = 0) nearest to the given one in |Δp|² + |Δθ|² (a local
     search, SLSQP from the given pose). The constraint is σ_min signed by det J, smooth where
     J turns singular; σ_min itself has a kink there (|·|-like), on which SLSQP's steps stall
@@ -179,11 +193,11 @@ def nearest_singular_pose(geometry: GspGeometry, position, quaternion):
     position = np.asarray(position, float)
     quaternion = np.asarray(quaternion, float)
 
-    def pose(x):
+    def pose(x: _Array) -> tuple[_Array, _Array]:
         q = quaternion_multiply(quaternion_from_rotation_vector(x[3:]), quaternion)
         return position + x[:3], q
 
-    def signed_sigma_min(x):
+    def signed_sigma_min(x: _Array) -> float:
         p, q = pose(x)
         J = pose_kinematics(geometry, p, q).jacobian[0]
         return np.sign(np.linalg.det(J)) * np.linalg.svd(J, compute_uv=False)[-1]
@@ -211,7 +225,8 @@ class WorkspaceGrid:
     cell_volume: float
 
 
-def translation_grid(geometry, half_extent=0.6, points=61):
+def translation_grid(geometry: GspGeometry, half_extent: float = 0.6, points: int = 61
+                     ) -> WorkspaceGrid:
     """Translations about the home position at the home orientation (m)."""
     axes = [np.linspace(-half_extent, half_extent, points)] * 3
     tx, ty, tz = np.meshgrid(*axes, indexing="ij")
@@ -222,7 +237,8 @@ def translation_grid(geometry, half_extent=0.6, points=61):
     return WorkspaceGrid(axes, mask, step ** 3)
 
 
-def orientation_grid(geometry, max_angle_deg=60.0, points=41):
+def orientation_grid(geometry: GspGeometry, max_angle_deg: float = 60.0, points: int = 41
+                     ) -> WorkspaceGrid:
     """Roll, pitch, yaw (rad) at the home position."""
     axes = [np.radians(np.linspace(-max_angle_deg, max_angle_deg, points))] * 3
     roll, pitch, yaw = np.meshgrid(*axes, indexing="ij")
@@ -233,7 +249,7 @@ def orientation_grid(geometry, max_angle_deg=60.0, points=41):
     return WorkspaceGrid(axes, mask, step ** 3)
 
 
-def largest_sphere_radius(grid: WorkspaceGrid):
+def largest_sphere_radius(grid: WorkspaceGrid) -> float:
     """The radius about the grid's centre (home) within which every grid point is reachable
     (to the grid's resolution; the grid's half extent if all of it is)."""
     t = np.stack(np.meshgrid(*grid.axes, indexing="ij"), -1)
@@ -242,7 +258,7 @@ def largest_sphere_radius(grid: WorkspaceGrid):
     return float(outside.min()) if outside.size else float(grid.axes[0][-1])
 
 
-def largest_box_half_widths(grid: WorkspaceGrid):
+def largest_box_half_widths(grid: WorkspaceGrid) -> list[float]:
     """Half-widths of an axis-aligned box about the centre with every grid point in it
     reachable: from the cube inside the largest sphere, each axis grown in turn by one cell
     while the box stays reachable."""
@@ -254,7 +270,7 @@ def largest_box_half_widths(grid: WorkspaceGrid):
     start = int(radius / np.sqrt(3) / step)
     half = [start] * 3
 
-    def box_ok(h):
+    def box_ok(h: list[int]) -> bool:
         slices = tuple(slice(centre - k, centre + k + 1) for k in h)
         return bool(np.all(grid.reachable[slices]))
 

@@ -112,16 +112,17 @@ class FkResult:
         ill_conditioned: a converged solve above the solver's ``condition_limit``.
     """
 
+    # One solve gives Python scalars where a batch gives arrays (N,).
     position: np.ndarray
     quaternion: np.ndarray
-    converged: np.ndarray
-    iterations: np.ndarray
-    residual: np.ndarray
+    converged: np.ndarray | bool
+    iterations: np.ndarray | int
+    residual: np.ndarray | float
     initial_guess: np.ndarray
-    dual_quaternion: np.ndarray = None  # the solution's unit dual quaternion (a warm start)
-    condition_number: np.ndarray = None
-    pose_error_bound: np.ndarray = None
-    ill_conditioned: np.ndarray = None
+    dual_quaternion: np.ndarray | None = None  # the solution's unit dual quaternion (a warm start)
+    condition_number: np.ndarray | float | None = None
+    pose_error_bound: np.ndarray | float | None = None
+    ill_conditioned: np.ndarray | bool | None = None
 
 
 class LevenbergMarquardt:
@@ -146,7 +147,7 @@ class LevenbergMarquardt:
     """
 
     def __init__(self, geometry: GspGeometry, *, max_iterations: int = 50,
-                 tolerance: float = 1e-10, initial_damping: float = 1e-8):
+                 tolerance: float = 1e-10, initial_damping: float = 1e-8) -> None:
         if int(max_iterations) < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
         if not tolerance > 0:
@@ -160,7 +161,8 @@ class LevenbergMarquardt:
         # leg-length error is then a small fraction of the tolerance for legs up to a few metres.
         self.f_tolerance = 1e-2 * self.tolerance
         offsets = np.array(geometry.leg_reading_offsets, dtype=float)
-        self.offsets = offsets if np.any(offsets != 0.0) else None  # None: readings are true
+        # None: readings are true
+        self.offsets: np.ndarray | None = offsets if np.any(offsets != 0.0) else None
 
     def true_lengths(self, r: np.ndarray) -> np.ndarray:
         """The true leg lengths of readings.
@@ -192,7 +194,7 @@ class LevenbergMarquardt:
                                      pose_out, status_out, rho_out)
 
     def solve(self, r: np.ndarray, rho0: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | float, np.ndarray | int]:
         """LM from the given guesses.
 
         Args:
@@ -201,7 +203,8 @@ class LevenbergMarquardt:
 
         Returns:
             (rho, pose, residual, iterations): the unit dual quaternions, the poses
-            (p, quaternion), the leg-length residuals (m) and the steps taken.
+            (p, quaternion), the leg-length residuals (m) and the steps taken (a float and an
+            int for one solve).
         """
         kernel = lm_kernels.solve_one if r.ndim == 1 else lm_kernels.solve_many
         return kernel(self.Q, np.ascontiguousarray(self.true_lengths(r)),
@@ -238,7 +241,8 @@ class ForwardKinematics:
     def __init__(self, geometry: GspGeometry, initializer: str | Initializer = "svr", *,
                  tolerance: float = 1e-10, max_iterations: int = 50,
                  workspace: Workspace | None = None,
-                 log: Callable[[str], None] | None = None, condition_limit: float = 1e4):
+                 log: Callable[[str], object] | None = None, condition_limit: float = 1e4
+                 ) -> None:
         if not condition_limit >= 1:
             raise ValueError(f"condition_limit must be >= 1, got {condition_limit}")
         self.condition_limit = float(condition_limit)
@@ -350,12 +354,13 @@ class ForwardKinematics:
         converged = residual <= self.tolerance
         pose[~converged] = np.nan
         rho[~converged] = np.nan
-        condition, inverse = lm_kernels.leg_jacobian_conditions(pose, self._base,
-                                                                self._platform)
-        condition[~converged] = np.nan
-        bound = inverse * np.sqrt(6.0) * residual
+        conditions, inverses = lm_kernels.leg_jacobian_conditions(pose, self._base,
+                                                                  self._platform)
+        conditions[~converged] = np.nan
+        bound = inverses * np.sqrt(6.0) * residual
         bound[~converged] = np.nan
         return FkResult(position=pose[:, :3], quaternion=pose[:, 3:], converged=converged,
                         iterations=iterations, residual=residual, initial_guess=rho0,
-                        dual_quaternion=rho, condition_number=condition, pose_error_bound=bound,
-                        ill_conditioned=converged & (condition > self.condition_limit))
+                        dual_quaternion=rho, condition_number=conditions,
+                        pose_error_bound=bound,
+                        ill_conditioned=converged & (conditions > self.condition_limit))

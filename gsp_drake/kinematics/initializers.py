@@ -13,9 +13,12 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from tqdm import tqdm
 
 from gsp_drake.geometry import GspGeometry
@@ -26,7 +29,7 @@ from gsp_drake.resources import model_file
 FORMAT_VERSION = 1
 
 
-def cache_dir():
+def cache_dir() -> Path:
     """Where trained initializers are cached: $GSP_DRAKE_CACHE, else
     $XDG_CACHE_HOME/gsp-drake, else ~/.cache/gsp-drake."""
     if os.environ.get("GSP_DRAKE_CACHE"):
@@ -50,7 +53,10 @@ class SvrParameters:
 
 @dataclasses.dataclass(frozen=True)
 class MlpParameters:
-    hidden_layers: tuple = (15, 10)
+    """MLP hyper-parameters: the hidden layers' widths, the training poses, the most L-BFGS
+    iterations and the L2 penalty."""
+
+    hidden_layers: tuple[int, ...] = (15, 10)
     samples: int = 4000
     max_iter: int = 3000
     alpha: float = 1e-6
@@ -59,15 +65,16 @@ class MlpParameters:
 class _Standardised:
     """Input and output scaling shared by the learned initializers."""
 
-    def __init__(self, x_mean, x_scale, y_mean, y_scale):
+    def __init__(self, x_mean: np.ndarray, x_scale: np.ndarray, y_mean: np.ndarray,
+                 y_scale: np.ndarray) -> None:
         self.x_mean, self.x_scale = x_mean, x_scale
         self.y_mean, self.y_scale = y_mean, y_scale
 
     @classmethod
-    def fit(cls, X, Y):
+    def fit(cls, X: np.ndarray, Y: np.ndarray) -> "_Standardised":
         return cls(X.mean(0), X.std(0), Y.mean(0), Y.std(0))
 
-    def arrays(self):
+    def arrays(self) -> dict[str, np.ndarray]:
         return dict(x_mean=self.x_mean, x_scale=self.x_scale, y_mean=self.y_mean,
                     y_scale=self.y_scale)
 
@@ -80,13 +87,15 @@ class Initializer:
     name = "base"
     array_names: tuple[str, ...] = ()
 
-    def __init__(self, geometry):
+    def __init__(self, geometry: GspGeometry) -> None:
         self.geometry = geometry
 
-    def guess(self, r):
+    def guess(self, r: ArrayLike) -> np.ndarray:
+        """Dual quaternions (8,) or (N, 8) for true leg lengths (6,) or (N, 6)."""
         raise NotImplementedError
 
-    def check_geometry(self, geometry):
+    def check_geometry(self, geometry: GspGeometry) -> None:
+        """Raises ValueError if this initializer was trained for another geometry."""
         if geometry != self.geometry:
             raise ValueError(
                 f"the {self.name} initializer was trained for the geometry with fingerprint "
@@ -99,11 +108,11 @@ class HomeInitializer(Initializer):
 
     name = "home"
 
-    def __init__(self, geometry):
+    def __init__(self, geometry: GspGeometry) -> None:
         super().__init__(geometry)
         self._rho = dual_quaternion(geometry.home_position, geometry.home_quaternion)
 
-    def guess(self, r):
+    def guess(self, r: ArrayLike) -> np.ndarray:
         r = np.asarray(r)
         return np.broadcast_to(self._rho, r.shape[:-1] + (8,)).copy()
 
@@ -111,7 +120,8 @@ class HomeInitializer(Initializer):
 class _LearnedInitializer(Initializer):
     """Common storage for the learned initializers."""
 
-    def __init__(self, geometry, workspace, scaling, arrays, info):
+    def __init__(self, geometry: GspGeometry, workspace: Workspace, scaling: _Standardised,
+                 arrays: Mapping[str, ArrayLike], info: Mapping[str, Any]) -> None:
         super().__init__(geometry)
         self.workspace = workspace
         self.scaling = scaling
@@ -121,10 +131,14 @@ class _LearnedInitializer(Initializer):
             raise ValueError(f"a {self.name} initializer needs the arrays {sorted(missing)}")
         self.arrays = {key: np.asarray(arrays[key]) for key in self.array_names}
 
-    def save(self, path):
+    def save(self, path: str | Path) -> None:
+        """Writes the model, its geometry and workspace to an .npz file (atomically)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp.npz")
+        # Any: numpy's stub would match a ** of arrays against savez's allow_pickle (a bool).
+        scaling: dict[str, Any] = self.scaling.arrays()
+        arrays: dict[str, Any] = self.arrays
         np.savez(
             tmp,
             format_version=np.array(FORMAT_VERSION),
@@ -133,13 +147,13 @@ class _LearnedInitializer(Initializer):
             geometry_json=np.array(json.dumps(self.geometry.to_dict())),
             workspace=self.workspace.arrays(),
             info_json=np.array(json.dumps(self.info)),
-            **self.scaling.arrays(),
-            **self.arrays,
+            **scaling,
+            **arrays,
         )
         os.replace(tmp, path)
 
     @classmethod
-    def load(cls, path, geometry=None):
+    def load(cls, path: str | Path, geometry: GspGeometry | None = None) -> "_LearnedInitializer":
         """Loads a saved initializer; with ``geometry``, refuses one trained for another."""
         path = Path(path)
         try:
@@ -165,10 +179,10 @@ class _LearnedInitializer(Initializer):
             initializer.check_geometry(geometry)
         return initializer
 
-    def _inputs(self, r):
+    def _inputs(self, r: ArrayLike) -> np.ndarray:
         return (np.asarray(r, dtype=float) - self.scaling.x_mean) / self.scaling.x_scale
 
-    def _outputs(self, y):
+    def _outputs(self, y: np.ndarray) -> np.ndarray:
         return y * self.scaling.y_scale + self.scaling.y_mean
 
 
@@ -179,7 +193,8 @@ class SvrInitializer(_LearnedInitializer):
     name = "svr"
     array_names = ("support_vectors", "dual_coef", "intercept", "gamma")
 
-    def __init__(self, geometry, workspace, scaling, arrays, info):
+    def __init__(self, geometry: GspGeometry, workspace: Workspace, scaling: _Standardised,
+                 arrays: Mapping[str, ArrayLike], info: Mapping[str, Any]) -> None:
         super().__init__(geometry, workspace, scaling, arrays, info)
         gamma = float(self.arrays["gamma"])
         sv = self.arrays["support_vectors"]
@@ -193,7 +208,7 @@ class SvrInitializer(_LearnedInitializer):
         self._x_gain = 1.0 / scaling.x_scale
         self._x_shift = -scaling.x_mean / scaling.x_scale
 
-    def guess(self, r):
+    def guess(self, r: ArrayLike) -> np.ndarray:
         x = np.asarray(r, dtype=float) * self._x_gain + self._x_shift
         k = x @ self._sv_gain
         k += self._sv_offset
@@ -206,7 +221,9 @@ class SvrInitializer(_LearnedInitializer):
         return y
 
     @classmethod
-    def train(cls, geometry, workspace=None, parameters=None, seed=0):
+    def train(cls, geometry: GspGeometry, workspace: Workspace | None = None,
+              parameters: SvrParameters | None = None, seed: int = 0) -> "SvrInitializer":
+        """Trains the eight SVRs on ``parameters.samples`` IK poses of the workspace."""
         from sklearn.svm import SVR
 
         workspace = workspace or Workspace()
@@ -241,14 +258,16 @@ class MlpInitializer(_LearnedInitializer):
     name = "mlp"
     array_names = ("W0", "b0", "W1", "b1", "W2", "b2")
 
-    def guess(self, r):
+    def guess(self, r: ArrayLike) -> np.ndarray:
         a = self.arrays
         h = np.tanh(self._inputs(r) @ a["W0"] + a["b0"])
         h = np.tanh(h @ a["W1"] + a["b1"])
         return self._outputs(h @ a["W2"] + a["b2"])
 
     @classmethod
-    def train(cls, geometry, workspace=None, parameters=None, seed=0):
+    def train(cls, geometry: GspGeometry, workspace: Workspace | None = None,
+              parameters: MlpParameters | None = None, seed: int = 0) -> "MlpInitializer":
+        """Trains the network (L-BFGS) on ``parameters.samples`` IK poses of the workspace."""
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.neural_network import MLPRegressor
 
@@ -275,28 +294,33 @@ class MlpInitializer(_LearnedInitializer):
         return cls(geometry, workspace, scaling, arrays, info)
 
 
-def training_data(geometry, workspace, samples, seed):
+def training_data(geometry: GspGeometry, workspace: Workspace, samples: int, seed: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """IK data over the workspace: X = leg lengths (n, 6), Y = dual quaternions (n, 8)."""
     position, quaternion = sample_poses(geometry, workspace, samples, np.random.default_rng(seed))
     return inverse_kinematics(geometry, position, quaternion), dual_quaternion(position,
                                                                                 quaternion)
 
 
-_KINDS = {"svr": SvrInitializer, "mlp": MlpInitializer}
+_KINDS: dict[str, type[SvrInitializer] | type[MlpInitializer]] = {
+    "svr": SvrInitializer, "mlp": MlpInitializer}
 
 
-def initializer_path(kind, geometry, directory=None):
+def initializer_path(kind: str, geometry: GspGeometry, directory: str | Path | None = None
+                     ) -> Path:
+    """The cache file of the ``kind`` initializer for ``geometry``."""
     directory = Path(directory) if directory else cache_dir()
     return directory / f"{kind}-{geometry.fingerprint()}.npz"
 
 
-def shipped_path(kind):
+def shipped_path(kind: str) -> Path:
     """The initializer shipped in the package (models/initializers/) for the default
     platform."""
     return model_file(f"initializers/default_{kind}.npz")
 
 
-def load_or_train(kind, geometry, workspace=None, log=None):
+def load_or_train(kind: str, geometry: GspGeometry, workspace: Workspace | None = None,
+                  log: Callable[[str], object] | None = None) -> Initializer:
     """The ``kind`` initializer for ``geometry``: the one shipped in models/initializers if it
     was trained for this geometry (and workspace), else the cached one, else trained now and
     cached (see ``cache_dir``)."""

@@ -11,14 +11,17 @@ import math
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 from gsp_drake.jacobian import leg_jacobian_rows
 from gsp_drake.kinematics.rotations import rotation_matrix_of
 from gsp_drake.small_matrices import invert_into
 
+_Array = NDArray[np.float64]
+
 
 @njit(cache=True)
-def _evaluate(Q, rho, c, J, F):
+def _evaluate(Q: _Array, rho: _Array, c: _Array, J: _Array, F: _Array) -> float:
     cost = 0.0
     for k in range(8):
         s = 0.0
@@ -34,7 +37,7 @@ def _evaluate(Q, rho, c, J, F):
 
 
 @njit(cache=True)
-def _damped_step(J, F, mu, L, delta):
+def _damped_step(J: _Array, F: _Array, mu: float, L: _Array, delta: _Array) -> bool:
     """delta = (J'J + mu I)^-1 J'F by Cholesky; False if not positive definite."""
     g = np.empty(8)
     for i in range(8):
@@ -74,7 +77,8 @@ def _damped_step(J, F, mu, L, delta):
 
 
 @njit(cache=True)
-def _solve(Q, r, rho0, f_tolerance, max_iterations, initial_damping, rho_out):
+def _solve(Q: _Array, r: _Array, rho0: _Array, f_tolerance: float, max_iterations: int,
+           initial_damping: float, rho_out: _Array) -> int:
     """LM from rho0; writes the final iterate to rho_out and returns the steps taken.
     Marquardt's update: mu x0.1 after a step that lowers |F|^2, x10 after one that does not."""
     c = np.empty(8)
@@ -117,7 +121,7 @@ def _solve(Q, r, rho0, f_tolerance, max_iterations, initial_damping, rho_out):
 
 
 @njit(cache=True)
-def _finish(Q, r, rho, pose_out):
+def _finish(Q: _Array, r: _Array, rho: _Array, pose_out: _Array) -> float:
     """Makes rho an exact unit dual quaternion (zeta normalised, w >= 0, eta projected onto
     zeta's orthogonal complement) in place, writes (p, zeta) to pose_out (7,), and returns
     max_i |r_i(pose) - r_i|, using r_i(pose)^2 = rho' M_i rho; inf if rho is degenerate."""
@@ -156,7 +160,8 @@ def _finish(Q, r, rho, pose_out):
 
 
 @njit(cache=True)
-def solve_one(Q, r, rho0, f_tolerance, max_iterations, initial_damping):
+def solve_one(Q: _Array, r: _Array, rho0: _Array, f_tolerance: float, max_iterations: int,
+              initial_damping: float) -> tuple[_Array, _Array, float, int]:
     """One solve: (rho (8,), pose (7,) = p and zeta, residual, iterations)."""
     rho = np.empty(8)
     iterations = _solve(Q, r, rho0, f_tolerance, max_iterations, initial_damping, rho)
@@ -166,7 +171,8 @@ def solve_one(Q, r, rho0, f_tolerance, max_iterations, initial_damping):
 
 
 @njit(cache=True)
-def solve_many(Q, R, RHO0, f_tolerance, max_iterations, initial_damping):
+def solve_many(Q: _Array, R: _Array, RHO0: _Array, f_tolerance: float, max_iterations: int,
+               initial_damping: float) -> tuple[_Array, _Array, _Array, NDArray[np.int64]]:
     """Batched ``solve_one`` over the rows of R (N, 6) and RHO0 (N, 8)."""
     n = R.shape[0]
     rho = np.empty((n, 8))
@@ -181,8 +187,9 @@ def solve_many(Q, R, RHO0, f_tolerance, max_iterations, initial_damping):
 
 
 @njit(cache=True)
-def solve_into(Q, r, rho0, f_tolerance, max_iterations, initial_damping, tolerance,
-               pose_out, status_out, rho_out):
+def solve_into(Q: _Array, r: _Array, rho0: _Array, f_tolerance: float, max_iterations: int,
+               initial_damping: float, tolerance: float, pose_out: _Array, status_out: _Array,
+               rho_out: _Array) -> bool:
     """``solve_one`` writing into caller arrays (a control loop's state): pose_out (7,) = p and
     zeta, rho_out (8,), status_out[0:3] = (converged, iterations, residual). Returns whether
     it converged (residual <= tolerance); the outputs are left alone when it did not."""
@@ -202,7 +209,7 @@ def solve_into(Q, r, rho0, f_tolerance, max_iterations, initial_damping, toleran
 
 
 @njit(cache=True)
-def leg_jacobian_condition(pose, base, platform):
+def leg_jacobian_condition(pose: _Array, base: _Array, platform: _Array) -> tuple[float, float]:
     """(‖J‖_F ‖J⁻¹‖_F, ‖J⁻¹‖_F) of the leg Jacobian J (``gsp_drake.jacobian``: rows
     [u_iᵀ, (R b_i × u_i)ᵀ], ṙ = J [v; ω]) at pose = (p, quaternion w-x-y-z): the Frobenius
     condition number (at least the 2-norm one, at most 6 times it) and the norm that bounds
@@ -234,8 +241,10 @@ def leg_jacobian_condition(pose, base, platform):
 
 
 @njit(cache=True)
-def estimate_into(Q, r, rho0, f_tolerance, max_iterations, initial_damping, tolerance,
-                  base, platform, condition_limit, pose_out, status_out, rho_out):
+def estimate_into(Q: _Array, r: _Array, rho0: _Array, f_tolerance: float, max_iterations: int,
+                  initial_damping: float, tolerance: float, base: _Array, platform: _Array,
+                  condition_limit: float, pose_out: _Array, status_out: _Array, rho_out: _Array
+                  ) -> bool:
     """``solve_into`` and, when it converged, the leg Jacobian's condition number at the pose
     in status_out[4] and 1.0 in status_out[5] where it is above ``condition_limit`` (else
     0.0): the FK estimator's step in one compiled call. Returns whether it converged."""
@@ -249,7 +258,7 @@ def estimate_into(Q, r, rho0, f_tolerance, max_iterations, initial_damping, tole
 
 
 @njit(cache=True)
-def leg_jacobian_conditions(poses, base, platform):
+def leg_jacobian_conditions(poses: _Array, base: _Array, platform: _Array) -> tuple[_Array, _Array]:
     """``leg_jacobian_condition`` of each row of poses (N, 7)."""
     n = poses.shape[0]
     condition = np.empty(n)

@@ -7,6 +7,7 @@ quaternion and eta = 1/2 (0, p) ⊗ zeta (paper Sec. 3.1).
 """
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.jacobian import leg_jacobians
@@ -20,7 +21,8 @@ from gsp_drake.kinematics.rotations import (
 QUATERNION_NORM_TOLERANCE = 1e-6
 
 
-def _as_pose_arrays(position, quaternion):
+def _as_pose_arrays(position: ArrayLike, quaternion: ArrayLike
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     position = np.asarray(position, dtype=float)
     quaternion = np.asarray(quaternion, dtype=float)
     if position.shape[-1:] != (3,):
@@ -41,14 +43,15 @@ def _as_pose_arrays(position, quaternion):
     return position, quaternion
 
 
-def _arms(geometry, position, quaternion):
+def _arms(geometry: GspGeometry, position: ArrayLike, quaternion: ArrayLike
+          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The validated position (..., 3) and the arms p_PoBi_B = R_BP p_PoBi_P (..., 6, 3)."""
     position, quaternion = _as_pose_arrays(position, quaternion)
     return position, np.einsum("...ij,kj->...ki", rotation_matrix(quaternion),
                                geometry.platform_points)
 
 
-def leg_vectors(geometry: GspGeometry, position: np.ndarray, quaternion: np.ndarray
+def leg_vectors(geometry: GspGeometry, position: ArrayLike, quaternion: ArrayLike
                 ) -> np.ndarray:
     """The leg vectors l_i = p_BoPo_B + R_BP p_PoBi_P - p_BoAi_B of pose(s).
 
@@ -67,7 +70,7 @@ def leg_vectors(geometry: GspGeometry, position: np.ndarray, quaternion: np.ndar
     return position[..., None, :] + p_PoBi_B - geometry.base_points
 
 
-def inverse_kinematics(geometry: GspGeometry, position: np.ndarray, quaternion: np.ndarray
+def inverse_kinematics(geometry: GspGeometry, position: ArrayLike, quaternion: ArrayLike
                        ) -> np.ndarray:
     """The leg lengths of pose(s).
 
@@ -85,7 +88,7 @@ def inverse_kinematics(geometry: GspGeometry, position: np.ndarray, quaternion: 
     return np.linalg.norm(leg_vectors(geometry, position, quaternion), axis=-1)
 
 
-def dual_quaternion(position: np.ndarray, quaternion: np.ndarray) -> np.ndarray:
+def dual_quaternion(position: ArrayLike, quaternion: ArrayLike) -> np.ndarray:
     """The dual quaternion rho = [zeta; eta] of pose(s), eta = 1/2 (0, p) ⊗ zeta.
 
     Args:
@@ -103,7 +106,7 @@ def dual_quaternion(position: np.ndarray, quaternion: np.ndarray) -> np.ndarray:
     return np.concatenate([quaternion, 0.5 * quaternion_multiply(p_hat, quaternion)], axis=-1)
 
 
-def pose_from_dual_quaternion(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def pose_from_dual_quaternion(rho: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """The pose(s) of dual quaternion(s); zeta is normalised first.
 
     Args:
@@ -121,8 +124,7 @@ def pose_from_dual_quaternion(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return position, zeta * sign
 
 
-def rpy_quaternion(roll: np.ndarray | float, pitch: np.ndarray | float,
-                   yaw: np.ndarray | float) -> np.ndarray:
+def rpy_quaternion(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> np.ndarray:
     """The quaternion of Rz(yaw) Ry(pitch) Rx(roll), batched.
 
     Args:
@@ -142,7 +144,7 @@ def rpy_quaternion(roll: np.ndarray | float, pitch: np.ndarray | float,
     return quaternion_multiply(qz, quaternion_multiply(qy, qx))
 
 
-def leg_jacobian(geometry: GspGeometry, position: np.ndarray, quaternion: np.ndarray
+def leg_jacobian(geometry: GspGeometry, position: ArrayLike, quaternion: ArrayLike
                  ) -> np.ndarray:
     """The leg Jacobian J of pose(s): r_dot = J [v_BPo_B; w_BP_B].
 

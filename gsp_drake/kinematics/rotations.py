@@ -3,9 +3,10 @@ leading axes."""
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike, NDArray
 
 
-def quaternion_multiply(p, q):
+def quaternion_multiply(p: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
     """Hamilton product p ⊗ q."""
     pw, px, py, pz = np.moveaxis(np.asarray(p, dtype=float), -1, 0)
     qw, qx, qy, qz = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
@@ -20,12 +21,13 @@ def quaternion_multiply(p, q):
     )
 
 
-def quaternion_conjugate(q):
+def quaternion_conjugate(q: ArrayLike) -> NDArray[np.float64]:
+    """The conjugate (w, -x, -y, -z): the inverse rotation of a unit quaternion."""
     q = np.asarray(q, dtype=float)
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
-def rotation_matrix(q):
+def rotation_matrix(q: ArrayLike) -> NDArray[np.float64]:
     """R(q) for unit quaternions q (..., 4) -> (..., 3, 3)."""
     w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
     return np.stack(
@@ -39,7 +41,7 @@ def rotation_matrix(q):
 
 
 @njit(cache=True)
-def rotation_matrix_of(w, x, y, z):
+def rotation_matrix_of(w: float, x: float, y: float, z: float) -> NDArray[np.float64]:
     """R (3, 3) of one unit quaternion, compiled: the form ``rotation_matrix`` batches, for the
     small kernels of the loop."""
     R = np.empty((3, 3))
@@ -49,7 +51,7 @@ def rotation_matrix_of(w, x, y, z):
     return R
 
 
-def quaternion_from_rotation_vector(v):
+def quaternion_from_rotation_vector(v: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternion of the rotation by |v| about v/|v| (..., 3) -> (..., 4)."""
     v = np.asarray(v, dtype=float)
     angle = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -59,7 +61,7 @@ def quaternion_from_rotation_vector(v):
     return np.concatenate([np.cos(half), scale * v], axis=-1)
 
 
-def rotation_angle_between(q1, q2):
+def rotation_angle_between(q1: ArrayLike, q2: ArrayLike) -> NDArray[np.float64]:
     """Angle (rad) of the relative rotation between unit quaternions q1 and q2 (atan2 form,
     accurate down to round-off, unlike arccos of the dot product)."""
     relative = quaternion_multiply(quaternion_conjugate(q1), q2)
@@ -67,7 +69,7 @@ def rotation_angle_between(q1, q2):
                             np.abs(relative[..., 0]))
 
 
-def left_matrix(q):
+def left_matrix(q: ArrayLike) -> NDArray[np.float64]:
     """L(q) with q ⊗ p = L(q) p, (..., 4) -> (..., 4, 4)."""
     w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
     return np.stack(
@@ -81,7 +83,7 @@ def left_matrix(q):
     )
 
 
-def right_matrix(q):
+def right_matrix(q: ArrayLike) -> NDArray[np.float64]:
     """R(q) with p ⊗ q = R(q) p, (..., 4) -> (..., 4, 4)."""
     w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
     return np.stack(

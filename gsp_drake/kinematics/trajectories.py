@@ -11,6 +11,11 @@ import math
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
+
+from gsp_drake.geometry import GspGeometry
+
+_Array = NDArray[np.float64]
 
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -31,7 +36,8 @@ class Term:
     start: float = 0.0
     duration: float = 1.0
 
-    def validate(self, where):
+    def validate(self, where: str) -> None:
+        """Raises ValueError naming ``where`` for an unknown kind or a bad value."""
         if self.kind not in ("sine", "ramp", "constant"):
             raise ValueError(f"{where}: kind must be 'sine', 'ramp' or 'constant', got "
                              f"{self.kind!r}")
@@ -55,7 +61,8 @@ class TrajectoryConfig:
     pitch: list[Term] = dataclasses.field(default_factory=list)
     yaw: list[Term] = dataclasses.field(default_factory=list)
 
-    def validate(self):
+    def validate(self) -> None:
+        """Raises ValueError naming the first bad term."""
         for channel in CHANNELS:
             for k, term in enumerate(getattr(self, channel)):
                 term.validate(f"trajectory.{channel}[{k}]")
@@ -65,7 +72,8 @@ _KINDS = {"constant": 0, "sine": 1, "ramp": 2}
 
 
 @njit(cache=True)
-def _legs_kernel(t, terms, home, base, platform):
+def _legs_kernel(t: float, terms: _Array, home: _Array, base: _Array, platform: _Array
+                 ) -> tuple[_Array, _Array, _Array, _Array, _Array]:
     """The desired pose and leg lengths at t: (r, ṙ, r̈, p, quaternion w-x-y-z), with the
     exact derivatives of R(t) = Rz(yaw) Ry(pitch) Rx(roll)."""
     ch = np.zeros((3, 6))
@@ -159,7 +167,7 @@ class PoseTrajectory:
     second time derivatives (closed form, compiled: a run evaluates it at each of its steps
     before it starts)."""
 
-    def __init__(self, geometry, config):
+    def __init__(self, geometry: GspGeometry, config: TrajectoryConfig) -> None:
         config.validate()
         self.geometry = geometry
         self.config = config
@@ -171,6 +179,6 @@ class PoseTrajectory:
         self._base = np.ascontiguousarray(geometry.base_points)
         self._platform = np.ascontiguousarray(geometry.platform_points)
 
-    def evaluate(self, t):
+    def evaluate(self, t: float) -> tuple[_Array, _Array, _Array, _Array, _Array]:
         """(r_g, ṙ_g, r̈_g, p, quaternion w-x-y-z) at t, compiled."""
         return _legs_kernel(float(t), self._packed, self._home, self._base, self._platform)

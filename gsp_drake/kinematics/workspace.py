@@ -3,6 +3,7 @@
 import dataclasses
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import inverse_kinematics, leg_jacobian, rpy_quaternion
@@ -32,7 +33,7 @@ class Workspace:
     stroke_margin: float = 0.01
     max_condition: float = 50.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if not (np.isfinite(value) and value >= 0):
@@ -61,7 +62,8 @@ class Workspace:
         return cls(*[float(v) for v in values])
 
 
-def is_admissible(geometry, workspace, position, quaternion):
+def is_admissible(geometry: GspGeometry, workspace: Workspace, position: ArrayLike,
+                  quaternion: ArrayLike) -> NDArray[np.bool_]:
     """Which poses keep every leg inside the stroke (with margin) and stay well conditioned."""
     r = inverse_kinematics(geometry, position, quaternion)
     low, high = geometry.stroke_limits

@@ -11,9 +11,11 @@ M v̇ + C(q, v) v = τ_g + B_u f + J_cᵀ λ onto S (Sᵀ J_cᵀ = 0, Sᵀ B_u =
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 from pydrake.systems.framework import DiagramBuilder
 
 from gsp_drake.geometry import GspGeometry
@@ -24,20 +26,23 @@ from gsp_drake.small_matrices import dot3, invert_into, matrix_vector_into
 
 
 @njit(cache=True)
-def solve_small(A, b):
+def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """np.linalg.solve, compiled: for the few small systems solved every control step, where
     numpy's wrapper costs more than the solve."""
     return np.linalg.solve(A, b)
 
 
 @njit(cache=True)
-def _cross(a, b):
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])
 
 
 @njit(cache=True)
-def _jacobian_kernel(p, quat, R_BF, base, platform, universal_v, prismatic_v, omega0, vel0, J):
+def _jacobian_kernel(p: np.ndarray, quat: np.ndarray, R_BF: np.ndarray, base: np.ndarray,
+                     platform: np.ndarray, universal_v: np.ndarray, prismatic_v: np.ndarray,
+                     omega0: int, vel0: int, J: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Fills J (18, nv) = d/dv [ball point on leg i - ball point on the platform]; returns the
     leg kinematics the bias needs (u, r, x_F, y_M, p_PoBi_W) and the universal angles θ
     (6, 2) that pose the plant.
@@ -79,7 +84,9 @@ def _jacobian_kernel(p, quat, R_BF, base, platform, universal_v, prismatic_v, om
 
 
 @njit(cache=True)
-def _bias_kernel(v, r_dot, u, r, x_F, y_M, pb, universal_v, omega0):
+def _bias_kernel(v: np.ndarray, r_dot: np.ndarray, u: np.ndarray, r: np.ndarray, x_F: np.ndarray,
+                 y_M: np.ndarray, pb: np.ndarray, universal_v: np.ndarray, omega0: int
+                ) -> np.ndarray:
     """J̇_c v (18,), the gap accelerations at v̇ = 0: on leg i 2 ṙ (ω_L x u) + r (ω̇_L x u)
     + r ω_L x (ω_L x u) with ω̇_L = θ̇1 θ̇2 (x_F x y_M); on the platform ω_P x (ω_P x R b_i)."""
     out = np.empty(18)
@@ -111,7 +118,7 @@ class LegSpaceTerms:
     C: np.ndarray  # (6,) gravity term (the static-equilibrium forces)
     buffer: np.ndarray | None = None  # (8, 6) rows A, B ṙ, C when the three share one array
 
-    def __deepcopy__(self, memo):
+    def __deepcopy__(self, memo: dict[int, Any]) -> "LegSpaceTerms":
         # Drake clones a port's value per cache entry: keep the three as views of one buffer.
         if self.buffer is None:
             return LegSpaceTerms(A=self.A.copy(), B_rdot=self.B_rdot.copy(), C=self.C.copy())
@@ -132,7 +139,7 @@ class LegSpaceDynamics:
         geometry: the platform whose masses and inertias are the model's.
     """
 
-    def __init__(self, geometry: GspGeometry):
+    def __init__(self, geometry: GspGeometry) -> None:
         self.geometry = geometry
         builder = DiagramBuilder()
         self.gsp = add_gsp(builder, geometry)
@@ -159,7 +166,7 @@ class LegSpaceDynamics:
         self._r_home = gsp.home_leg_lengths
         self._R_BF = np.ascontiguousarray(gsp.R_BL)  # universal frame F = home leg frame
 
-    def constraint_jacobian(self, position: np.ndarray, quaternion: np.ndarray) -> np.ndarray:
+    def constraint_jacobian(self, position: ArrayLike, quaternion: ArrayLike) -> np.ndarray:
         """The constraint Jacobian at a pose, written out (see the class docstring).
 
         Args:
@@ -176,7 +183,7 @@ class LegSpaceDynamics:
                          self._vel_v[0], J)
         return J
 
-    def evaluate(self, position: np.ndarray, quaternion: np.ndarray, r_dot: np.ndarray
+    def evaluate(self, position: ArrayLike, quaternion: ArrayLike, r_dot: ArrayLike
                  ) -> LegSpaceTerms:
         """The model's terms at a platform pose and leg velocities.
 
@@ -221,7 +228,7 @@ class LegSpaceDynamics:
 
 
 @njit(cache=True)
-def _add_gram(A, M, weight):
+def _add_gram(A: np.ndarray, M: np.ndarray, weight: float) -> None:
     """A += weight Mᵀ M for M (3, 6)."""
     for j in range(6):
         for k in range(j, 6):
@@ -232,15 +239,17 @@ def _add_gram(A, M, weight):
 
 
 @njit(cache=True)
-def _add_transpose_times(out, M, vector, weight):
+def _add_transpose_times(out: np.ndarray, M: np.ndarray, vector: np.ndarray, weight: float) -> None:
     """out += weight Mᵀ vector for M (3, 6)."""
     for j in range(6):
         out[j] += weight * (M[0, j] * vector[0] + M[1, j] * vector[1] + M[2, j] * vector[2])
 
 
 @njit(cache=True)
-def leg_space_kernel(p, quat, r_dot, base, platform, platform_inertia, platform_mass,
-                     section_mass, section_com_offset, section_inertia, gravity, out):
+def leg_space_kernel(p: np.ndarray, quat: np.ndarray, r_dot: np.ndarray, base: np.ndarray,
+                     platform: np.ndarray, platform_inertia: np.ndarray, platform_mass: float,
+                     section_mass: float, section_com_offset: float, section_inertia: float,
+                     gravity: np.ndarray, out: np.ndarray) -> None:
     """A (6, 6), B ṙ (6,) and C (6,) of slender legs in closed form, written to out (8, 6):
     rows 0..5 A, 6 B ṙ, 7 C.
 
@@ -359,7 +368,7 @@ class CompiledLegSpaceModel:
     Table 1's); ``make_leg_space_model`` picks the plant-based model otherwise. Gravity is the
     control plant's."""
 
-    def __init__(self, geometry):
+    def __init__(self, geometry: GspGeometry) -> None:
         Ixx, Iyy, Izz = geometry.leg_section_inertia
         if not (Ixx == Iyy and Izz == 0.0):
             raise ValueError("the compiled leg-space model needs slender leg sections "
@@ -375,19 +384,23 @@ class CompiledLegSpaceModel:
                            float(g.leg_section_mass), float(g.leg_section_com_offset),
                            float(Ixx), np.array(gravity))
 
-    def evaluate_into(self, position, quaternion, r_dot, out):
+    def evaluate_into(self, position: np.ndarray, quaternion: np.ndarray, r_dot: np.ndarray,
+                      out: np.ndarray) -> None:
         """Writes A, B ṙ, C as the rows of ``out`` (8, 6) (the loop's path: no Python objects
         but the output)."""
         leg_space_kernel(position, quaternion, r_dot, *self._arguments, out)
 
-    def evaluate(self, position, quaternion, r_dot):
+    def evaluate(self, position: ArrayLike, quaternion: ArrayLike, r_dot: ArrayLike
+                 ) -> LegSpaceTerms:
+        """A, B ṙ and C at a platform pose and leg velocities (``LegSpaceDynamics.evaluate``'s
+        terms)."""
         out = np.empty((8, 6))
         self.evaluate_into(np.asarray(position, float), np.asarray(quaternion, float),
                            np.asarray(r_dot, float), out)
         return LegSpaceTerms(A=out[:6], B_rdot=out[6], C=out[7])
 
 
-def make_leg_space_model(geometry):
+def make_leg_space_model(geometry: GspGeometry) -> CompiledLegSpaceModel | LegSpaceDynamics:
     """The fastest exact leg-space model for ``geometry``: compiled closed form for slender
     leg sections, the control plant's otherwise."""
     try:

@@ -35,8 +35,10 @@ TIME_STEP = 1e-3
 
 
 @njit(cache=True)
-def loop_closure_gaps_from_positions(q, R_BL, base_points, platform_points, r_home,
-                                     universal_q, prismatic_q, platform_q):
+def loop_closure_gaps_from_positions(q: np.ndarray, R_BL: np.ndarray, base_points: np.ndarray,
+                                     platform_points: np.ndarray, r_home: np.ndarray,
+                                     universal_q: np.ndarray, prismatic_q: np.ndarray,
+                                     platform_q: np.ndarray) -> np.ndarray:
     """|p_WBi(leg) - p_WBi(platform)| (6,) from the plant's positions q, compiled: the ball
     centre on leg i is A_i + R_BL_i Rx(θ1) Ry(θ2) e_z (r_home_i + q_prismatic_i), on the platform
     p_WPo + R_WP p_PoBi_P. ``GspPlant.loop_closure_gaps`` is the same from the plant's body poses
@@ -63,7 +65,7 @@ def loop_closure_gaps_from_positions(q, R_BL, base_points, platform_points, r_ho
 
 
 @njit(cache=True)
-def worst_gap(gaps):
+def worst_gap(gaps: np.ndarray) -> float:
     """The largest of ``gaps``, NaN if any is NaN (a diverged state is never within a
     limit)."""
     worst = -math.inf
@@ -111,7 +113,7 @@ class GspPlant:
     universal_velocity_indices: np.ndarray = dataclasses.field(init=False)
     platform_position_indices: np.ndarray = dataclasses.field(init=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.R_BL = leg_frame_rotations(self.geometry)  # = the universal joints' base frames
         self.universal_position_indices = np.array(
             [[j.position_start(), j.position_start() + 1] for j in self.universal])
@@ -297,7 +299,7 @@ class GspPlant:
         """
         return loop_closure_gaps_from_positions(q, *self.gap_kernel_arguments())
 
-    def gap_kernel_arguments(self) -> tuple:
+    def gap_kernel_arguments(self) -> tuple[np.ndarray, ...]:
         """The fixed arguments of the compiled loop-gap kernel after q.
 
         A caller in the loop computes them once.

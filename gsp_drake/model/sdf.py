@@ -9,9 +9,11 @@ pose the universal angles and prismatic positions are all zero, so the leg lengt
 r_i = r_home_i + q_prismatic_i.
 """
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from gsp_drake import files
@@ -31,7 +33,7 @@ def default_sdf_path() -> Path:
     return model_file(DEFAULT_SDF)
 
 
-def leg_frame_rotations(geometry):
+def leg_frame_rotations(geometry: GspGeometry) -> np.ndarray:
     """R_BL_i (6, 3, 3): z along the home leg direction, x horizontal where possible."""
     legs = geometry.home_position + geometry.platform_points - geometry.base_points
     rotations = []
@@ -44,27 +46,27 @@ def leg_frame_rotations(geometry):
     return np.array(rotations)
 
 
-def _num(x):
+def _num(x: float) -> str:
     return repr(float(x))
 
 
-def _fmt(values):
+def _fmt(values: ArrayLike) -> str:
     return " ".join(repr(float(v)) for v in np.ravel(values))
 
 
-def _pose(p, R=None):
+def _pose(p: ArrayLike, R: np.ndarray | None = None) -> str:
     rpy = RollPitchYaw(RotationMatrix(np.eye(3) if R is None else R)).vector()
     return f"<pose>{_fmt(p)} {_fmt(rpy)}</pose>"
 
 
-def _inertial(mass, inertia, com):
+def _inertial(mass: float, inertia: Sequence[float] | np.ndarray, com: ArrayLike) -> str:
     ixx, iyy, izz = inertia
     return (f"<inertial>{_pose(com)}<mass>{_num(mass)}</mass><inertia><ixx>{_num(ixx)}</ixx>"
             f"<iyy>{_num(iyy)}</iyy><izz>{_num(izz)}</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz>"
             f"</inertia></inertial>")
 
 
-def _cylinder(name, radius, length, z_centre, rgba):
+def _cylinder(name: str, radius: float, length: float, z_centre: float, rgba: str) -> str:
     return (f'<visual name="{name}">{_pose([0, 0, z_centre])}<geometry><cylinder>'
             f"<radius>{_num(radius)}</radius><length>{_num(length)}</length></cylinder></geometry>"
             f"<material><diffuse>{rgba}</diffuse></material></visual>")

@@ -2,13 +2,15 @@
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from gsp_drake import files
 
 
-def format_table(study):
+def format_table(study: dict[str, Any]) -> str:
+    """The study's text table: per initializer its times, iterations and errors."""
     head = (f"{'guess':<11}{'guess us':>14}{'LM us':>14}{'solve us':>10}{'iters':>7}"
             f"{'true %':>8}{'guess mm':>10}{'guess deg':>10}{'batch ms':>10}{'scipy us':>10}"
             f"{'x scipy':>9}")
@@ -33,7 +35,8 @@ def format_table(study):
     return "\n".join(lines)
 
 
-def plot_study(study, path):
+def plot_study(study: dict[str, Any], path: str | Path) -> None:
+    """fk_study.png: (a) guess and LM times per solve, (b) guess errors and LM iterations."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,7 +68,9 @@ def plot_study(study, path):
     plt.close(fig)
 
 
-def write_outputs(study, out_dir):
+def write_outputs(study: dict[str, Any], out_dir: str | Path) -> Path:
+    """fk_study.png, fk_study.json (without the raw samples) and fk_study.txt in
+    ``out_dir``; returns the folder."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     plot_study(study, out_dir / "fk_study.png")

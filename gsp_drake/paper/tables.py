@@ -3,6 +3,7 @@
 import csv
 import io
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -16,15 +17,15 @@ from gsp_drake.paper.names import (
 )
 
 
-def _cell(value, digits=3):
+def _cell(value: float | None, digits: int = 3) -> str:
     return "–" if value is None else f"{value:.{digits}g}"
 
 
-def write_tables(metrics, out_dir):
+def write_tables(metrics: dict[str, dict[str, dict[str, Any]]], out_dir: str | Path) -> None:
     """Table 2 and Table 3 equivalents (Case 2) as Markdown and CSV, paper beside ours."""
     out_dir = Path(out_dir)
     case = metrics["complex_trajectory"]
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in PAPER_CONTROLLERS:
         m = case[name]
         rows.append({

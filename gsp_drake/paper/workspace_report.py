@@ -2,6 +2,10 @@
 ``workspace.json``, slice figures, condition-number maps with the singularity loci, and a 3D
 view of the reachable translations in Meshcat (offline HTML)."""
 
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 
 from gsp_drake import files
@@ -12,8 +16,9 @@ from gsp_drake.kinematics.poses import rpy_quaternion
 LEG_STIFFNESS_N_PER_M = 1e6  # default leg stiffness (a 1 m hydraulic or ball-screw leg)
 
 
-def analyse(geometry: GspGeometry, leg_stiffness=LEG_STIFFNESS_N_PER_M, capacity_poses=4000,
-            seed=0):
+def analyse(geometry: GspGeometry, leg_stiffness: float = LEG_STIFFNESS_N_PER_M,
+            capacity_poses: int = 4000, seed: int = 0
+            ) -> tuple[dict[str, Any], design.WorkspaceGrid, design.WorkspaceGrid]:
     """The figures of ``workspace.json`` and the grids the figures are drawn from."""
     if not (np.isfinite(leg_stiffness) and leg_stiffness > 0):
         raise ValueError(f"leg stiffness must be positive, got {leg_stiffness}")
@@ -55,8 +60,8 @@ def analyse(geometry: GspGeometry, leg_stiffness=LEG_STIFFNESS_N_PER_M, capacity
                         f"singular pose (condition number {singular.condition_number:.3g} "
                         f"where it stopped; a singular one has >= "
                         f"{design.SINGULAR_SEARCH_CONDITION:g})")
-    condition = singular.condition_number
-    if not np.isfinite(condition):
+    condition: float | None = singular.condition_number
+    if not np.isfinite(singular.condition_number):
         condition = None  # exactly singular; JSON has no infinity
     summary = {
         "translation_volume_m3": float(translations.reachable.sum() * translations.cell_volume),
@@ -88,11 +93,12 @@ def analyse(geometry: GspGeometry, leg_stiffness=LEG_STIFFNESS_N_PER_M, capacity
     return summary, translations, orientations
 
 
-def _grid_warnings(geometry, translations, orientations):
+def _grid_warnings(geometry: GspGeometry, translations: design.WorkspaceGrid,
+                   orientations: design.WorkspaceGrid) -> list[str]:
     """What the grid figures cannot tell: a reachable set cut by the grid's edge (its volume,
     sphere and box are lower bounds) and reachable poses near a singularity (condition number
     above ``design.SINGULAR_CONDITION``), which the volumes count."""
-    warnings = []
+    warnings: list[str] = []
     for grid, figures, extent, unit, make_poses in (
             (translations, "translation_volume_m3, largest_sphere_radius_m, "
              "largest_box_half_widths_m", f"+/-{translations.axes[0][-1]:g} m", "m3",
@@ -118,16 +124,23 @@ def _grid_warnings(geometry, translations, orientations):
     return warnings
 
 
-def write_outputs(geometry, out, leg_stiffness=LEG_STIFFNESS_N_PER_M):
-    out = files.writable_folder(out)
+def write_outputs(geometry: GspGeometry, out: str | Path,
+                  leg_stiffness: float = LEG_STIFFNESS_N_PER_M) -> dict[str, Any]:
+    """workspace.json, the slice figures and the Meshcat view in ``out``; returns the
+    summary."""
+    folder = files.writable_folder(out)
     summary, translations, orientations = analyse(geometry, leg_stiffness)
-    files.write_json(out / "workspace.json", summary)
-    _figures(geometry, translations, orientations, out)
-    _meshcat_view(geometry, translations, out / "workspace.html")
+    files.write_json(folder / "workspace.json", summary)
+    _figures(geometry, translations, orientations, folder)
+    _meshcat_view(geometry, translations, folder / "workspace.html")
     return summary
 
 
-def _slice_conditions(geometry, xs, ys, make_pose):
+_MakePose = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _slice_conditions(geometry: GspGeometry, xs: np.ndarray, ys: np.ndarray,
+                      make_pose: _MakePose) -> tuple[np.ndarray, np.ndarray]:
     X, Y = np.meshgrid(xs, ys, indexing="xy")
     positions, quaternions = make_pose(X.ravel(), Y.ravel())
     J = design.pose_kinematics(geometry, positions, quaternions).jacobian
@@ -135,7 +148,8 @@ def _slice_conditions(geometry, xs, ys, make_pose):
     return design.condition_numbers(J).reshape(X.shape), ok.reshape(X.shape)
 
 
-def _figures(geometry, translations, orientations, out):
+def _figures(geometry: GspGeometry, translations: design.WorkspaceGrid,
+             orientations: design.WorkspaceGrid, out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -177,7 +191,8 @@ def _figures(geometry, translations, orientations, out):
     plt.close(fig)
 
 
-def _meshcat_view(geometry, translations, path):
+def _meshcat_view(geometry: GspGeometry, translations: design.WorkspaceGrid, path: Path
+                  ) -> None:
     from pydrake.geometry import Meshcat, Rgba
     from pydrake.perception import BaseField, Fields, PointCloud
 

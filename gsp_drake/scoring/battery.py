@@ -19,34 +19,41 @@ delay        Case 2, sensor delay 2 steps                       error
 saturation   Case 2, forces saturated at 150 N                  error
 ============ ================================================== ==========================
 
+Each metric (a scorecard column) is defined once, in ``gsp_drake.metrics.METRICS``: its part,
+the run it reads, its unit, goal and whether ``tune`` may use it; ``COLUMNS`` and ``GOALS``
+are the table's, and each metric's part and grid cell are checked against ``PARTS`` on import.
+
 Every run's status is kept: a diverged or failed run scores as failed, named in
 ``failed_runs`` (and its metrics are absent, never made up). Runs shared by two parts (Case 3
 at mass 1.2 is also a robustness cell) run once.
 """
 
 import dataclasses
-import json
 import math
+import os
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from gsp_drake.metrics import METRICS, ScorecardMetric
 from gsp_drake.sweeps.spec import DEFAULT_MAX_RUNS, Sweep, build_sweep
 from gsp_drake.sweeps.sweep import SweepResult, read_results, run_studies
 
 STEPS_N = (50.0, 100.0, 150.0)
 ROBUSTNESS_MASS_SCALES = (0.6, 0.8, 1.0, 1.2, 1.5, 2.0)
 ROBUSTNESS_STEPS_N = (0.0, 50.0, 100.0, 150.0)
-ROBUSTNESS_LIMIT_M = 1e-3
 NOISE_STD_M = (1e-4, 1e-3)
 
 
-def _steps(values):
+def _steps(values: Iterable[float]) -> list[list[float]]:
+    """Step forces of ``values`` N along z, as the grid's vectors."""
     return [[0.0, 0.0, float(v)] for v in values]
 
 
-# part -> (scenario, grid): the battery's one definition.
-PARTS = {
+# part -> (scenario, grid): the battery's one definition (the metrics: ``metrics.METRICS``).
+PARTS: dict[str, tuple[str, dict[str, list[Any]]]] = {
     "case2": ("complex_trajectory", {}),
     "case3": ("disturbance_step", {"disturbance.step_force": _steps(STEPS_N)}),
     "robustness": ("disturbance_step", {
@@ -58,23 +65,52 @@ PARTS = {
     "saturation": ("complex_trajectory", {"faults.force_saturation": [150.0]}),
 }
 
-# scorecard.csv's columns, in order (the names are the interface).
-COLUMNS = ("controller", "case2_error_m", "case2_convergence_steps", "case2_effort_N2s",
-           "case2_force_tv_N", "case3_step50_error_m", "case3_step100_error_m",
-           "case3_step150_error_m", "robustness_share", "noise_1e-4_error_m",
-           "noise_1e-3_error_m", "quantization_1e-5_error_m", "delay_2_error_m",
-           "saturation_150N_error_m", "failed_runs")
+
+
+def cells(part: str) -> int:
+    """How many runs a battery part has (its grid's cells)."""
+    return math.prod(len(values) for values in PARTS[part][1].values())
+
+
+def check_metric(metric: ScorecardMetric) -> None:
+    """ValueError unless a scorecard metric reads a battery part, at one cell of its grid
+    (a "run" metric of a part of several runs names them all in ``where``)."""
+    where = f"scorecard metric {metric.name!r}"
+    if metric.part is None:
+        return
+    if metric.part not in PARTS:
+        raise ValueError(f"{where}: part {metric.part!r} is not a battery part (parts: "
+                         f"{', '.join(PARTS)})")
+    grid = PARTS[metric.part][1]
+    for key, value in metric.where:
+        if key not in grid or not any(_same(value, v) for v in grid[key]):
+            raise ValueError(f"{where}: {key} = {value} is not in part {metric.part!r}'s grid")
+    if metric.kind == "run" and cells(metric.part) > 1 and \
+            {k for k, _ in metric.where} != set(grid):
+        raise ValueError(f"{where}: where must name part {metric.part!r}'s grid values "
+                         f"({', '.join(grid) or 'none'})")
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Two grid values alike (vectors element by element)."""
+    return bool(np.shape(a) == np.shape(b) and np.allclose(a, b, rtol=1e-12, atol=0.0))
+
+
+for _metric in METRICS:  # a metric of a part the battery has not is refused on import
+    check_metric(_metric)
+
+# scorecard.csv's columns, in order (the names are the interface): the table's.
+COLUMNS = ("controller", *(m.name for m in METRICS))
 
 # The all-claims goal (issue 15, section 3): the proposed controller's Case 2 error here, the
 # paper's Prop SM effort (Table 3), the saturation study's force total variation at
-# delta = 1e-4, and Case 3 rejection below 1 mm.
-GOALS = {"case2_error_m": 3.7e-5, "case2_effort_N2s": 188.0, "case2_force_tv_N": 1.4e4,
-         "case3_step100_error_m": 1e-3}
+# delta = 1e-4, and Case 3 rejection below 1 mm (each the table's ``goal``).
+GOALS = {m.name: m.goal for m in METRICS if m.goal is not None}
 
 
-def battery_sweeps(controller: str, *, parameters: dict | None = None,
+def battery_sweeps(controller: str, *, parameters: Mapping[str, Any] | None = None,
                    max_runs: int = DEFAULT_MAX_RUNS, scenario_overlay: str | None = None,
-                   parts=None) -> dict[str, Sweep]:
+                   parts: Iterable[str] | None = None) -> dict[str, Sweep]:
     """The battery's sweeps of one controller (a shipped name, a registered entry point or
     ``package.module:Class``) with its fixed ``parameters`` over the defaults;
     ``scenario_overlay`` (a YAML mapping, e.g. ``{drives: {kind: electric}}``) is written over
@@ -97,19 +133,23 @@ class Scorecard:
     """One controller's battery: its scorecard row (``COLUMNS``) and its failed runs."""
 
     controller: str
-    row: dict
-    failures: list[dict]
+    row: dict[str, Any]
+    failures: list[dict[str, Any]]
 
 
-def run_battery(controllers, out, *, parameters=None, workers=None, scheduler=None,
-                scheduler_timeout=10.0, log=print, client=None,
-                scenario_overlay: str | None = None) -> list[Scorecard]:
+def run_battery(controllers: Iterable[str], out: "str | os.PathLike[str]", *,
+                parameters: Mapping[str, Mapping[str, Any]] | None = None,
+                workers: int | None = None, scheduler: str | None = None,
+                scheduler_timeout: float = 10.0, log: Callable[[str], None] = print,
+                client: Any = None, scenario_overlay: str | None = None) -> list[Scorecard]:
     """Runs (or resumes) the battery of each controller into ``out/runs/<controller>/<part>/``
     on one Dask cluster, all runs interleaved; returns the scorecards. ``parameters``: fixed
     parameters per controller; ``scenario_overlay``: written over every part's scenario."""
     parameters = parameters or {}
     out = Path(out)
-    jobs, names = [], []
+    controllers = list(controllers)
+    jobs: list[tuple[Sweep, Path]] = []
+    names: list[tuple[str, str]] = []
     for controller in controllers:
         sweeps = battery_sweeps(controller, parameters=parameters.get(controller),
                                 scenario_overlay=scenario_overlay)
@@ -118,19 +158,10 @@ def run_battery(controllers, out, *, parameters=None, workers=None, scheduler=No
             names.append((controller, part))
     results = run_studies(jobs, workers=workers, scheduler=scheduler, log=log, client=client,
                           scheduler_timeout=scheduler_timeout, plots=False)
-    by_controller = {}
+    by_controller: dict[str, dict[str, SweepResult]] = {}
     for (controller, part), result in zip(names, results):
         by_controller.setdefault(controller, {})[part] = result
     return [score(controller, by_controller[controller]) for controller in controllers]
-
-
-def number(text):
-    """A results cell (or a value) as a finite float, else None."""
-    try:
-        value = float(text)
-    except (TypeError, ValueError):
-        return None
-    return value if math.isfinite(value) else None
 
 
 def score(controller: str, parts: dict[str, SweepResult]) -> Scorecard:
@@ -139,67 +170,23 @@ def score(controller: str, parts: dict[str, SweepResult]) -> Scorecard:
                                    for part, result in parts.items()})
 
 
-# Which battery part each scorecard metric comes from (a tuning objective runs only these).
-METRIC_PARTS = {"case2_error_m": "case2", "case2_convergence_steps": "case2",
-                "case2_effort_N2s": "case2", "case2_force_tv_N": "case2",
-                "case3_step50_error_m": "case3", "case3_step100_error_m": "case3",
-                "case3_step150_error_m": "case3", "robustness_share": "robustness",
-                "noise_1e-4_error_m": "noise", "noise_1e-3_error_m": "noise",
-                "quantization_1e-5_error_m": "quantization", "delay_2_error_m": "delay",
-                "saturation_150N_error_m": "saturation"}
-
-
-def score_rows(controller: str, rows: dict[str, list[dict]]) -> Scorecard:
+def score_rows(controller: str, rows: Mapping[str, list[dict]]) -> Scorecard:
     """The scorecard row of one controller from its battery's result rows by part (the rows
-    ``sweep.execute`` returns or results.csv holds; a part left out gives None metrics)."""
+    ``sweep.execute`` returns or results.csv holds; a part left out gives None metrics), each
+    metric as ``metrics.METRICS`` defines it."""
     rows = {part: rows.get(part, []) for part in PARTS}
     failures = [{"part": part, "status": r["status"], "message": r["message"],
                  **{k: r[k] for k in r if "." in k}}
                 for part, found in rows.items() for r in found if r["status"] != "ok"]
-
-    def value(part, metric, **where):
-        for r in rows[part]:
-            if r["status"] == "ok" and all(_match(r.get(k), v) for k, v in where.items()):
-                return number(r[metric])
-        return None
-
-    error = "average_tracking_error_m"
-    row = {"controller": controller,
-           "case2_error_m": value("case2", error),
-           "case2_convergence_steps": value("case2", "convergence_time_steps"),
-           "case2_effort_N2s": value("case2", "control_effort_N2s"),
-           "case2_force_tv_N": value("case2", "force_total_variation_N")}
-    for step in STEPS_N:
-        row[f"case3_step{step:g}_error_m"] = value(
-            "case3", error, **{"disturbance.step_force": [0.0, 0.0, step]})
-    cells = rows["robustness"]
-    held = sum(r["status"] == "ok" and (number(r[error]) or np.inf) < ROBUSTNESS_LIMIT_M
-               for r in cells)
-    expected = len(ROBUSTNESS_MASS_SCALES) * len(ROBUSTNESS_STEPS_N)
-    row["robustness_share"] = held / expected if len(cells) == expected else None
-    row = {k: (None if v is None else float(v)) if k != "controller" else v
-           for k, v in row.items()}
-    for std in NOISE_STD_M:
-        row[f"noise_{std:.0e}_error_m".replace("e-0", "e-")] = value(
-            "noise", error, **{"faults.sensor_noise_std": std})
-    row["quantization_1e-5_error_m"] = value("quantization", error)
-    row["delay_2_error_m"] = value("delay", error)
-    row["saturation_150N_error_m"] = value("saturation", error)
-    row["failed_runs"] = len(failures)
-    return Scorecard(controller, {k: row.get(k) for k in COLUMNS}, failures)
+    row: dict[str, Any] = {"controller": controller}
+    for metric in METRICS:
+        part = metric.part
+        row[metric.name] = metric.value(rows[part] if part else [],
+                                        cells=cells(part) if part else 0,
+                                        failed=len(failures))
+    return Scorecard(controller, row, failures)
 
 
-def _match(cell, wanted):
-    """A results cell (text, vectors as JSON) against a value."""
-    if cell is None or cell == "":
-        return False
-    try:
-        found = json.loads(cell) if isinstance(cell, str) else cell
-    except ValueError:
-        return False
-    return np.allclose(found, wanted, rtol=1e-12, atol=0.0)
-
-
-def meets_goals(row: dict) -> dict[str, bool]:
+def meets_goals(row: Mapping[str, Any]) -> dict[str, bool]:
     """Which of the all-claims goals a scorecard row meets (a missing value meets none)."""
-    return {k: row.get(k) is not None and row[k] <= limit for k, limit in GOALS.items()}
+    return {m.name: m.meets_goal(row.get(m.name)) for m in METRICS if m.goal is not None}

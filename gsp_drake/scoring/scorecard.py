@@ -3,36 +3,48 @@
 Writes ``scorecard.md``, ``scorecard.csv``, ``scorecard.json`` and ``scorecard.png``. The paper's
 five controllers are reference rows computed by the same battery and shipped in
 ``gsp_drake/scoring/reference/scorecard_paper.csv`` (made by ``scripts/make_score_reference.py``);
-a controller scored now replaces its reference row.
+a controller scored now replaces its reference row. Its columns, their units and the goals are
+the scorecard metrics' table's (``gsp_drake.metrics.METRICS``).
 """
 
 import csv
 import io
 import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from gsp_drake import files
 from gsp_drake.control.registry import resolve_controller
+from gsp_drake.metrics import METRICS, METRICS_BY_NAME, number
 from gsp_drake.scoring.battery import COLUMNS, GOALS, Scorecard, meets_goals
-from gsp_drake.scoring.battery import number as _number
 
 REFERENCE = Path(__file__).resolve().parent / "reference" / "scorecard_paper.csv"
-UNITS = {"case2_error_m": "m", "case2_convergence_steps": "steps", "case2_effort_N2s": "N² s",
-         "case2_force_tv_N": "N", "robustness_share": "share"}
 
 
-def read_reference(path=REFERENCE) -> list[dict]:
-    """The reference rows (the paper's five through the battery), numbers as floats."""
+def read_reference(path: "str | os.PathLike[str]" = REFERENCE) -> list[dict[str, Any]]:
+    """The rows of a scorecard CSV (by default the reference rows: the paper's five through
+    the battery), numbers as floats; ValueError unless its columns are the table's
+    (``metrics.METRICS``) and each value is one of its metric's (``ScorecardMetric.problem``)."""
     with open(path, newline="") as handle:
         rows = list(csv.DictReader(handle))
     if not rows or list(rows[0]) != list(COLUMNS):
         raise ValueError(f"{path}: not a scorecard (its columns are not {list(COLUMNS)})")
-    return [{k: (v if k == "controller" else _number(v)) for k, v in r.items()} for r in rows]
+    read: list[dict[str, Any]] = [{k: (v if k == "controller" else number(v))
+                                   for k, v in r.items()} for r in rows]
+    for row in read:
+        for metric in METRICS:
+            problem = metric.problem(row[metric.name])
+            if problem:
+                raise ValueError(f"{path}: row {row['controller']}: {problem}")
+    return read
 
 
-def _csv(rows):
+def csv_text(rows: Iterable[Mapping[str, Any]]) -> str:
+    """scorecard.csv's text of scorecard rows (``COLUMNS``; a missing value empty)."""
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
     writer.writeheader()
@@ -41,7 +53,8 @@ def _csv(rows):
     return buffer.getvalue()
 
 
-def _format(value):
+def _format(value: float | None) -> str:
+    """A scorecard value in the Markdown table (three digits, a missing one as a dash)."""
     if value is None:
         return "–"
     if isinstance(value, float) and not value.is_integer() or abs(value) >= 1e5:
@@ -49,7 +62,9 @@ def _format(value):
     return f"{value:g}"
 
 
-def write_scorecard(cards: list[Scorecard], out, *, reference=None, command="") -> list[Path]:
+def write_scorecard(cards: Sequence[Scorecard], out: "str | os.PathLike[str]", *,
+                    reference: list[dict[str, Any]] | None = None,
+                    command: str = "") -> list[Path]:
     """The scorecard files in ``out``: the scored controllers first, then the reference rows
     of the paper's five not scored now. Returns the paths written."""
     out = Path(out)
@@ -60,9 +75,10 @@ def write_scorecard(cards: list[Scorecard], out, *, reference=None, command="") 
         r["controller"]: "reference" for r in reference if r["controller"] not in scored}
     written = [out / "scorecard.csv", out / "scorecard.json", out / "scorecard.md",
                out / "scorecard.png"]
-    files.write_text(written[0], _csv(rows))
+    files.write_text(written[0], csv_text(rows))
     files.write_json(written[1], {
         "command": command, "columns": list(COLUMNS), "goals": GOALS,
+        "units": {m.name: m.unit for m in METRICS},
         "controllers": [{"controller": r["controller"], "kind": kinds[r["controller"]],
                          "metrics": {k: r.get(k) for k in COLUMNS if k != "controller"},
                          "goals_met": meets_goals(r),
@@ -90,7 +106,9 @@ def write_scorecard(cards: list[Scorecard], out, *, reference=None, command="") 
     return written
 
 
-def _figure(rows, kinds, path, command=""):
+def _figure(rows: Sequence[Mapping[str, Any]], kinds: Mapping[str, str], path: Path,
+            command: str = "") -> None:
+    """scorecard.png: a bar chart per metric, one bar per controller, the goals dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -128,7 +146,7 @@ def _figure(rows, kinds, path, command=""):
         if metric == "failed_runs":  # a count: from 0, whole numbers
             ax.set_ylim(0, max(1.0, np.nanmax(values) * 1.15))
             ax.yaxis.get_major_locator().set_params(integer=True)
-        ax.set_ylabel(UNITS.get(metric, "m" if metric.endswith("_m") else ""), fontsize=8)
+        ax.set_ylabel(METRICS_BY_NAME[metric].unit, fontsize=8)
         ax.set_xticks(range(len(rows)), names, rotation=45, ha="right", fontsize=7)
         ax.set_axisbelow(True)  # grid lines behind the bars
         ax.grid(True, axis="y", which="both", lw=0.3)

@@ -15,6 +15,7 @@ Diagram.
 import dataclasses
 import time
 from collections.abc import Callable
+from typing import Any, Protocol
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
@@ -31,9 +32,8 @@ from gsp_drake.control.base import LegController
 from gsp_drake.control.registry import make_controller
 from gsp_drake.errors import DivergenceError
 from gsp_drake.geometry import GspGeometry
-from gsp_drake.kinematics.trajectories import PoseTrajectory
 from gsp_drake.model.plant import GspPlant
-from gsp_drake.simulation.scenarios import ScenarioConfig, run_steps
+from gsp_drake.simulation.scenarios import ScenarioConfig, desired_samples, run_steps
 from gsp_drake.simulation.view import GhostUpdater, add_scene_extras
 from gsp_drake.stack.controller_stack import ControllerStack, add_controller_stack
 from gsp_drake.stack.desired_trajectory import PORTS, DesiredSamples
@@ -42,7 +42,6 @@ from gsp_drake.stack.estimator import FkEstimator
 from gsp_drake.station.builder import LOOP_GAP_LIMIT_M, Station, add_station
 from gsp_drake.station.context import set_mass_scale, station_context
 from gsp_drake.station.disturbance import PlatformDisturbance
-from gsp_drake.station.drives.config import DriveParameters, resolve_drives
 from gsp_drake.station.loggers import add_station_loggers
 from gsp_drake.station.watchdog import LoopClosureWatchdog
 
@@ -136,9 +135,9 @@ class ClosedLoop:
         """A new Context of the scenario's run.
 
         The Diagram's default Context with its random generator seeded by the scenario's
-        ``random_seed`` and the scenario's values applied (the mass mismatch, the drives'
-        reflected inertia and viscous friction). A raw ``diagram.CreateDefaultContext()`` has
-        the nominal plant and ideal legs.
+        ``random_seed`` and the scenario's values applied (the mass mismatch, the drive's
+        plant part: an electric drive's reflected inertia and viscous friction). A raw
+        ``diagram.CreateDefaultContext()`` has the nominal plant and ideal legs.
 
         Returns:
             The root Context; ``Simulator(loop.diagram, context)`` gives ``simulate``'s run.
@@ -146,7 +145,7 @@ class ClosedLoop:
         return station_context(self.diagram, self.station, self.scenario.station_config(),
                                random_seed=self.scenario.random_seed)
 
-    def apply(self, root_context: Context, values: dict) -> Context:
+    def apply(self, root_context: Context, values: dict[str, Any]) -> Context:
         """Sets the values a Context holds, by dotted key.
 
         Args:
@@ -209,7 +208,7 @@ class ClosedLoop:
 
 
 def check_within_stroke(desired: DesiredSamples, geometry: GspGeometry,
-                        scenario: ScenarioConfig):
+                        scenario: ScenarioConfig) -> None:
     """ValueError if the desired leg lengths leave the stroke at any step of the scenario."""
     low, high = geometry.stroke_limits
     r = desired.desired_leg_lengths
@@ -221,7 +220,7 @@ def check_within_stroke(desired: DesiredSamples, geometry: GspGeometry,
                          f"({np.round(r[k], 4)} m)")
 
 
-def _check_desired(desired, scenario):
+def _check_desired(desired: object, scenario: ScenarioConfig) -> DesiredSamples:
     """Given desired samples, cut to the run's steps and one beyond; ValueError if they are
     fewer or not on the scenario's grid k · time_step."""
     if not isinstance(desired, DesiredSamples):
@@ -246,7 +245,8 @@ def _check_desired(desired, scenario):
     return DesiredSamples(time=grid, **values)
 
 
-def _resolve_controller(scenario, controller):
+def _resolve_controller(scenario: ScenarioConfig, controller: LegController | str | None
+                        ) -> tuple[LegController, str]:
     """(LegController, its name) from a name, an instance, or the scenario's controller."""
     if controller is None:
         if scenario.controller is None or not scenario.controller.name:
@@ -268,7 +268,6 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
                       *, geometry: GspGeometry | None = None,
                       plant_geometry: GspGeometry | None = None,
                       with_estimator: bool | None = None, meshcat: Meshcat | None = None,
-                      drives: DriveParameters | None = None,
                       prebuild: Callable[[DiagramBuilder, ClosedLoopHandles],
                                          OutputPort | None] | None = None,
                       desired: DesiredSamples | None = None) -> ClosedLoop:
@@ -278,8 +277,9 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
     ``geometry``: the platform the model and the FK estimator assume (default the scenario's);
     ``plant_geometry``: the simulated (true) platform, default the same (a calibration study
     gives them apart). The FK estimator and the model are built when the controller's
-    ``uses_model`` says so (``with_estimator=True`` adds them anyway). ``drives``: electric
-    drive parameters for the station (default the scenario's ``drives``). With a ``meshcat``,
+    ``uses_model`` says so (``with_estimator=True`` adds them anyway). The station is built
+    from the scenario's ``station_config()`` (its faults, disturbance and drives), the stack
+    from its ``stack_config()``. With a ``meshcat``,
     Drake's MeshcatVisualizer shows the run live, the desired pose as a ghost platform and the
     FK estimate as a frame. ``prebuild(builder, handles)`` adds a user's own systems before
     the Diagram is built; it returns the port that drives the station's
@@ -296,7 +296,6 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
         with_estimator: add the FK estimator and the model (default: the controller's
             ``uses_model``).
         meshcat: a Meshcat to show the run in, live.
-        drives: electric drive parameters (default: the scenario's ``drives``).
         prebuild: ``prebuild(builder, handles)`` adds systems before the Diagram is built and
             returns the port that drives the station, or None.
         desired: desired samples instead of the scenario's trajectory.
@@ -309,25 +308,19 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
             uses the model without the estimator, desired samples that are short, off the
             grid or leave the stroke.
     """
-    controller, name = _resolve_controller(scenario, controller)
+    resolved, name = _resolve_controller(scenario, controller)
     geometry = geometry or scenario.load_geometry()
     if with_estimator is None:
-        with_estimator = controller.uses_model
-    elif controller.uses_model and not with_estimator:
+        with_estimator = resolved.uses_model
+    elif resolved.uses_model and not with_estimator:
         raise ValueError(f"{name} uses the dynamics model: it needs the FK estimator")
-    # One step past the end: the Simulator evaluates the last step's outputs at t_end.
-    if desired is None:
-        desired = DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory),
-                                          scenario.time_step, run_steps(scenario) + 1)
-    else:
-        desired = _check_desired(desired, scenario)
+    desired = desired_samples(scenario, geometry) if desired is None else \
+        _check_desired(desired, scenario)
     check_within_stroke(desired, plant_geometry or geometry, scenario)
-    if drives is None:
-        drives = scenario_drives(scenario)
     builder = DiagramBuilder()
     station = add_station(builder, scenario.station_config(),
-                          geometry=plant_geometry or geometry, drives=drives)
-    stack = add_controller_stack(builder, scenario.stack_config(), controller, geometry=geometry,
+                          geometry=plant_geometry or geometry)
+    stack = add_controller_stack(builder, scenario.stack_config(), resolved, geometry=geometry,
                                  desired=desired, with_estimator=with_estimator)
     builder.Connect(station.port("leg_lengths"), stack.port("leg_lengths"))
     builder.Connect(station.port("leg_velocities"), stack.port("leg_velocities"))
@@ -344,12 +337,8 @@ def build_closed_loop(scenario: ScenarioConfig, controller: LegController | str 
                       scenario=scenario)
 
 
-def scenario_drives(scenario: ScenarioConfig) -> DriveParameters | None:
-    """The drive parameters of ``scenario`` (None: ideal force sources)."""
-    return resolve_drives(scenario.drives)
-
-
-def _add_loggers(builder, scenario, station, stack):
+def _add_loggers(builder: DiagramBuilder, scenario: ScenarioConfig, station: Station,
+                 stack: ControllerStack) -> dict[str, VectorLogSink]:
     """Loggers of what the run computes; what is known beforehand (the desired samples, the
     disturbance) or follows from the state (the leg encoders) is added by ``simulate``."""
     extra = {}
@@ -360,7 +349,8 @@ def _add_loggers(builder, scenario, station, stack):
                                leg_forces=stack.port("leg_force_command"), extra=extra)
 
 
-def _add_live_view(builder, meshcat, geometry, station, stack):
+def _add_live_view(builder: DiagramBuilder, meshcat: Meshcat, geometry: GspGeometry,
+                   station: Station, stack: ControllerStack) -> None:
     """Drake's MeshcatVisualizer on the station's scene graph, and the ghost and estimate."""
     MeshcatVisualizer.AddToBuilder(builder, station.port("query_object"), meshcat,
                                    MeshcatVisualizerParams())
@@ -371,6 +361,28 @@ def _add_live_view(builder, meshcat, geometry, station, stack):
     builder.Connect(stack.port("desired_pose"), ghost.desired_pose_input)
     if with_estimate:
         builder.Connect(stack.port("pose_estimate"), ghost.pose_estimate_input)
+
+
+class RunLoop(Protocol):
+    """What a run's loop has, whether it is a ``ClosedLoop`` or a station run over LCM
+    (``hardware.station_program.HardwareStation``): what ``collect_signals`` and the run's
+    metrics read."""
+
+    diagram: Diagram
+    station: Station
+    geometry: GspGeometry
+    controller_name: str
+    desired: DesiredSamples
+    loggers: dict[str, VectorLogSink]
+    scenario: ScenarioConfig
+
+    @property
+    def gsp(self) -> GspPlant: ...
+
+    @property
+    def disturbance(self) -> PlatformDisturbance: ...
+
+    def default_context(self) -> Context: ...
 
 
 @dataclasses.dataclass
@@ -388,7 +400,7 @@ class Run:
         failure: the error that stopped a diverged run (None if it ran to the end).
     """
 
-    loop: ClosedLoop
+    loop: RunLoop
     signals: dict[str, np.ndarray]
     wall_time_s: float
     status: str = "ok"
@@ -436,7 +448,7 @@ def simulate(loop: ClosedLoop, context: Context | None = None, *,
                status="ok" if failure is None else "diverged", failure=failure)
 
 
-def collect_signals(loop: ClosedLoop, context: Context) -> dict[str, np.ndarray]:
+def collect_signals(loop: RunLoop, context: Context) -> dict[str, np.ndarray]:
     """The run's signals by name, one row per step: the logged ones, the leg encoders'
     r = r_home + q_prismatic and ṙ from the logged state, the desired samples and the
     disturbance at those steps.

@@ -1,6 +1,8 @@
 """A run's plot: its tracking errors, velocity errors and leg forces against time, decimated
 to min/max envelopes (a 60 s run at 1 kHz draws as fast as a 2 s one)."""
 
+from pathlib import Path
+
 import numpy as np
 
 from gsp_drake import files
@@ -8,6 +10,7 @@ from gsp_drake.plotting import (
     FORCE_SMOOTHING_S,
     LEG_COLORS,
     SMOOTHING_S,
+    Signals,
     applied_forces,
     band_envelope,
     envelope,
@@ -20,7 +23,7 @@ from gsp_drake.plotting import (
 )
 
 
-def plot_run(signals, out_path, title):
+def plot_run(signals: Signals, out_path: str | Path, title: str) -> None:
     """Errors and forces of one run (``gsp-drake simulate``). The moving averages and the
     raw band are computed at every step; what is drawn is decimated to at most
     2 x ``PLOT_BUCKETS`` points a trace (min and max a bucket), so an hour's run plots as

@@ -11,6 +11,8 @@ interpolates between them), so that any accepted run's page stays under ``MAX_RE
 import contextlib
 import logging
 import math
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatAnimation
@@ -36,7 +38,7 @@ MAX_REPLAY_FRAMES = 6000  # 2.3 MB + 6000 x 2.0 KB = 14.4 MB < MAX_REPLAY_BYTES
 
 
 @contextlib.contextmanager
-def quiet_drake_log(level=logging.WARNING):
+def quiet_drake_log(level: int = logging.WARNING) -> Iterator[None]:
     """Drake's log below ``level`` silenced inside the block, its level restored after (the
     replay's ``Meshcat()`` would log "Meshcat listening for connections at http://...": a
     server the replay never serves). pydrake ties its C++ spdlog level to the "drake" Python
@@ -75,8 +77,9 @@ def replay_frames(times: np.ndarray, frames_per_second: float = REPLAY_FRAMES_PE
     return rate, index
 
 
-def write_replay(run: Run, path, frames_per_second: float = REPLAY_FRAMES_PER_SECOND,
-                 meshcat: Meshcat | None = None, max_frames: int = MAX_REPLAY_FRAMES):
+def write_replay(run: Run, path: str | Path, frames_per_second: float = REPLAY_FRAMES_PER_SECOND,
+                 meshcat: Meshcat | None = None, max_frames: int = MAX_REPLAY_FRAMES
+                 ) -> str | Path:
     """Writes ``run`` as a self-contained HTML replay at ``path``; returns the path. The
     replay is made from the run's logs (nothing is simulated again): a plant of the same
     geometry is set to the logged state of each frame (``replay_frames``) and published into

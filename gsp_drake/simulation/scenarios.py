@@ -8,18 +8,19 @@ import types
 import typing
 from pathlib import Path
 
-import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from gsp_drake import files
+from gsp_drake.checks import check_number, is_integer, reads_as_float
 from gsp_drake.errors import one_line, shorten
-from gsp_drake.kinematics.trajectories import TrajectoryConfig
+from gsp_drake.kinematics.trajectories import PoseTrajectory, TrajectoryConfig
 from gsp_drake.resources import scenario_dir
 from gsp_drake.stack.config import ControllerConfig, StackConfig
-from gsp_drake.station.config import MAX_MASS_SCALE, StationConfig, UncertaintyConfig
+from gsp_drake.stack.desired_trajectory import DesiredSamples
+from gsp_drake.station.config import StationConfig, UncertaintyConfig
 from gsp_drake.station.disturbance_config import DisturbanceConfig, check_disturbance
 from gsp_drake.station.drives.config import DriveConfig
 from gsp_drake.station.faults_config import FaultsConfig
@@ -28,6 +29,7 @@ if typing.TYPE_CHECKING:
     from gsp_drake.geometry import GspGeometry
 
 
+_Section = typing.TypeVar("_Section")
 # Limits a scenario must respect, with the reason the message gives.
 MAX_TIME_STEP = 0.01  # s: beyond ~10 ms the compliant ball constraints open (1.1 mm at 20 ms)
 MAX_RUN_BYTES = 2 * 1024 ** 3  # what one run may take in memory (peak resident set)
@@ -95,19 +97,64 @@ class HardwareLinkConfig:
     velocity_limit: float = 3.0
     stroke_margin: float = 0.02
 
+    def validate(self, *, time_step: float) -> "HardwareLinkConfig":
+        """ValueError naming the field (``hardware.NAME``) and its value for a limit a link
+        cannot run with; the hold's frequency must be below half the rate of the loop's
+        ``time_step`` (s), and its integral gain below 2 ζ ω (or the hold loop is unstable).
 
-def _plant_config():
+        Returns:
+            This section (checked).
+        """
+        check_number("hardware.command_expire", self.command_expire, low=0.0, high=10.0,
+                     low_open=True)
+        check_number("hardware.status_expire", self.status_expire, low=0.0, high=10.0,
+                     low_open=True)
+        check_number("hardware.status_timeout", self.status_timeout, low=0.0, high=600.0,
+                     low_open=True)
+        if not is_integer(self.status_fault_limit) or self.status_fault_limit < 1:
+            _bad("hardware.status_fault_limit", self.status_fault_limit,
+                 "must be a positive integer")
+        check_number("hardware.hold_frequency", self.hold_frequency, low=0.0,
+                     high=0.5 / time_step, low_open=True)
+        check_number("hardware.hold_damping_ratio", self.hold_damping_ratio, low=0.0,
+                     high=10.0)
+        check_number("hardware.hold_integral", self.hold_integral, low=0.0)
+        if self.hold_integral > 0 and \
+                self.hold_integral >= 2.0 * self.hold_damping_ratio * self.hold_frequency:
+            _bad("hardware.hold_integral", self.hold_integral, "must be below 2 "
+                 "hold_damping_ratio hold_frequency, or the hold loop is unstable")
+        check_number("hardware.controller_release", self.controller_release, low=0.0,
+                     high=600.0, low_open=True)
+        if not is_integer(self.max_command_rate) or self.max_command_rate < 1:
+            _bad("hardware.max_command_rate", self.max_command_rate,
+                 "must be a positive integer (messages per control period)")
+        if self.force_limit is not None:
+            check_number("hardware.force_limit", self.force_limit, low=0.0, high=1e7,
+                         low_open=True)
+        check_number("hardware.velocity_limit", self.velocity_limit, low=0.0, high=100.0,
+                     low_open=True)
+        check_number("hardware.stroke_margin", self.stroke_margin, low=0.0, high=1.0)
+        return self
+
+
+def _bad(field: str, value: object, why: str) -> typing.NoReturn:
+    """ValueError ``"{field} = {value!r}: {why}"`` (a scenario adds its name in front)."""
+    raise ValueError(f"{field} = {value!r}: {why}")
+
+
+def _plant_config() -> MultibodyPlantConfig:
     return MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap")
 
 
 SHIPPED_GEOMETRIES = {"table1": "gsp_table1.yaml"}  # name -> models/ file
 
 
-def _bytes(n):
+def _bytes(n: float) -> str:
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if n < 1024 or unit == "PiB":
             return f"{n:.3g} {unit}"
         n /= 1024
+    raise AssertionError("unreachable")  # the loop returns at PiB
 
 
 @dataclasses.dataclass(eq=False)
@@ -156,7 +203,7 @@ class ScenarioConfig:
     # Every random source of the run (sensor noise) through Drake's RandomGenerator and the
     # Diagram's random Context: the seed alone reproduces a noisy run.
     random_seed: int = 0
-    # The legs' drives: ideal force sources (the paper's) or electric (simulation.drives).
+    # The legs' drives: ideal force sources (the paper's) or electric (station.drives).
     drives: DriveConfig = dataclasses.field(default_factory=DriveConfig)
     # The LCM bus of hardware-sim and control (LCM is unauthenticated: keep ttl=0, the host).
     lcm_url: str = DEFAULT_LCM_URL
@@ -164,115 +211,76 @@ class ScenarioConfig:
     name: str = ""
 
     def validate(self) -> "ScenarioConfig":
-        """Raises ValueError naming the field and its value for anything a run cannot use.
+        """Raises ValueError naming the field and its value for anything a run cannot use:
+        each section's own checks (``validate``), and what ties the fields together (the
+        duration a whole number of steps whose logs fit in memory, the plant's step the
+        loop's, a fault's or the disturbance's time within the run, the hold's frequency
+        below half the loop's rate).
 
         Returns:
             This scenario (checked).
         """
-        def bad(field, value, why):
-            raise ValueError(f"scenario {self.name}: {field} = {value!r}: {why}")
-
-        def number(field, value, low=-np.inf, high=np.inf, low_open=False):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    not np.isfinite(value):
-                bad(field, value, "must be a finite number")
-            if value < low or (low_open and value == low) or value > high:
-                if high == np.inf:
-                    bad(field, value, f"must be {'>' if low_open else '>='} {low:g}")
-                bad(field, value, f"must be in {'(' if low_open else '['}{low:g}, {high:g}]")
-
-        number("duration", self.duration, 0.0, low_open=True)
-        number("time_step", self.time_step, 0.0, MAX_TIME_STEP, low_open=True)
-        steps = self.duration / self.time_step
-        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-            bad("duration", self.duration,
-                f"must be a whole number of time steps ({self.time_step:g} s)")
-        estimate = RUN_FIXED_BYTES + steps * RUN_BYTES_PER_STEP  # the measured rate
-        if estimate > MAX_RUN_BYTES:
-            bad("duration", self.duration,
-                f"{steps:.3g} steps of {self.time_step:g} s would log {_bytes(estimate)}, "
-                f"more than the {_bytes(MAX_RUN_BYTES)} a run may use")
-        if self.fk_mode not in ("svr", "warm"):
-            bad("fk_mode", self.fk_mode, "must be 'svr' or 'warm'")
-        number("uncertainty.mass_scale", self.uncertainty.mass_scale, 0.0, MAX_MASS_SCALE,
-               low_open=True)
         try:
+            self._check_run()
+            self._section("uncertainty", UncertaintyConfig).validate()
             check_disturbance(self.disturbance, duration=self.duration)
+            self._section("faults", FaultsConfig).validate(duration=self.duration)
+            self._section("trajectory", TrajectoryConfig).validate()
+            self._check_plant()
+            self._section("drives", DriveConfig).validate()
+            if not isinstance(self.lcm_url, str) or "://" not in self.lcm_url:
+                _bad("lcm_url", self.lcm_url,
+                     f"must be an LCM URL such as {DEFAULT_LCM_URL} or memq://")
+            self._section("hardware", HardwareLinkConfig).validate(time_step=self.time_step)
+            if self.controller is not None:
+                if not isinstance(self.controller, ControllerConfig):
+                    _bad("controller", self.controller, "must be {name: ..., parameters: {...}}")
+                self.controller.validate()
+            if self.geometry is not None and not isinstance(self.geometry, (str, dict)):
+                _bad("geometry", self.geometry,
+                     "must be a shipped name, a YAML path or the fields")
         except ValueError as error:
             raise ValueError(f"scenario {self.name}: {error}") from None
-        f = self.faults
-        number("faults.sensor_noise_std", f.sensor_noise_std, 0.0, 0.1)
-        number("faults.sensor_resolution", f.sensor_resolution, 0.0, 0.1)
-        if not isinstance(f.sensor_delay_steps, int) or not 0 <= f.sensor_delay_steps <= 1000:
-            bad("faults.sensor_delay_steps", f.sensor_delay_steps,
-                "must be an integer in [0, 1000]")
-        for leg_field, time_field in (("stuck_leg", "stuck_time"),
-                                      ("dropped_leg", "dropped_time"),
-                                      ("failed_leg", "failed_time")):
-            leg, when = getattr(f, leg_field), getattr(f, time_field)
-            if (leg is None) != (when is None):
-                bad(f"faults.{leg_field}", leg, f"needs faults.{time_field} (and back)")
-            if leg is not None:
-                if isinstance(leg, bool) or leg not in range(1, 7):
-                    bad(f"faults.{leg_field}", leg, "must be a leg number 1-6")
-                number(f"faults.{time_field}", when, 0.0, self.duration)
-        if f.force_saturation is not None:
-            number("faults.force_saturation", f.force_saturation, 0.0, low_open=True)
-        try:
-            self.trajectory.validate()
-        except ValueError as error:
-            raise ValueError(f"scenario {self.name}: {error}") from None
-        if isinstance(self.random_seed, bool) or not isinstance(self.random_seed, int) or \
-                not 0 <= self.random_seed < 2 ** 32:
-            bad("random_seed", self.random_seed, "must be an integer in [0, 2**32)")
-        if self.plant_config.time_step != self.time_step:
-            bad("plant_config.time_step", self.plant_config.time_step,
-                f"must equal time_step ({self.time_step:g} s): set time_step, the loop's "
-                "period, which the plant's step is")
-        if self.plant_config.discrete_contact_approximation != "sap":
-            bad("plant_config.discrete_contact_approximation",
-                self.plant_config.discrete_contact_approximation,
-                "must be 'sap' (the ball constraints need Drake's SAP solver)")
-        try:
-            self.drives.validate()
-        except ValueError as error:
-            raise ValueError(f"scenario {self.name}: {error}") from None
-        if not isinstance(self.lcm_url, str) or "://" not in self.lcm_url:
-            bad("lcm_url", self.lcm_url, "must be an LCM URL such as "
-                f"{DEFAULT_LCM_URL} or memq://")
-        link = self.hardware
-        number("hardware.command_expire", link.command_expire, 0.0, 10.0, low_open=True)
-        number("hardware.status_expire", link.status_expire, 0.0, 10.0, low_open=True)
-        number("hardware.status_timeout", link.status_timeout, 0.0, 600.0, low_open=True)
-        if isinstance(link.status_fault_limit, bool) or \
-                not isinstance(link.status_fault_limit, int) or link.status_fault_limit < 1:
-            bad("hardware.status_fault_limit", link.status_fault_limit,
-                "must be a positive integer")
-        number("hardware.hold_frequency", link.hold_frequency, 0.0, 0.5 / self.time_step,
-               low_open=True)
-        number("hardware.hold_damping_ratio", link.hold_damping_ratio, 0.0, 10.0)
-        number("hardware.hold_integral", link.hold_integral, 0.0)
-        if link.hold_integral > 0 and \
-                link.hold_integral >= 2.0 * link.hold_damping_ratio * link.hold_frequency:
-            bad("hardware.hold_integral", link.hold_integral, "must be below 2 "
-                "hold_damping_ratio hold_frequency, or the hold loop is unstable")
-        number("hardware.controller_release", link.controller_release, 0.0, 600.0,
-               low_open=True)
-        if isinstance(link.max_command_rate, bool) or \
-                not isinstance(link.max_command_rate, int) or link.max_command_rate < 1:
-            bad("hardware.max_command_rate", link.max_command_rate,
-                "must be a positive integer (messages per control period)")
-        if link.force_limit is not None:
-            number("hardware.force_limit", link.force_limit, 0.0, 1e7, low_open=True)
-        number("hardware.velocity_limit", link.velocity_limit, 0.0, 100.0, low_open=True)
-        number("hardware.stroke_margin", link.stroke_margin, 0.0, 1.0)
-        if self.controller is not None and not isinstance(self.controller, ControllerConfig):
-            bad("controller", self.controller, "must be {name: ..., parameters: {...}}")
-        if self.geometry is not None and not isinstance(self.geometry, (str, dict)):
-            bad("geometry", self.geometry, "must be a shipped name, a YAML path or the fields")
         return self
 
-    def __eq__(self, other):
+    def _section(self, name: str, kind: type[_Section]) -> _Section:
+        """The section ``name``, refused unless it is a ``kind``."""
+        section = getattr(self, name)
+        if not isinstance(section, kind):
+            raise ValueError(f"{name} = {shorten(section)}: must be a {kind.__name__}")
+        return section
+
+    def _check_run(self) -> None:
+        """The run's step and length: a whole number of steps whose logs fit in memory."""
+        check_number("duration", self.duration, low=0.0, low_open=True)
+        check_number("time_step", self.time_step, low=0.0, high=MAX_TIME_STEP, low_open=True)
+        steps = self.duration / self.time_step
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            _bad("duration", self.duration,
+                 f"must be a whole number of time steps ({self.time_step:g} s)")
+        estimate = RUN_FIXED_BYTES + steps * RUN_BYTES_PER_STEP  # the measured rate
+        if estimate > MAX_RUN_BYTES:
+            _bad("duration", self.duration,
+                 f"{steps:.3g} steps of {self.time_step:g} s would log {_bytes(estimate)}, "
+                 f"more than the {_bytes(MAX_RUN_BYTES)} a run may use")
+        if self.fk_mode not in ("svr", "warm"):
+            _bad("fk_mode", self.fk_mode, "must be 'svr' or 'warm'")
+
+    def _check_plant(self) -> None:
+        """The seed of the run's random sources and Drake's plant config: its step is the
+        loop's, its solver SAP."""
+        if not is_integer(self.random_seed) or not 0 <= self.random_seed < 2 ** 32:
+            _bad("random_seed", self.random_seed, "must be an integer in [0, 2**32)")
+        if self.plant_config.time_step != self.time_step:
+            _bad("plant_config.time_step", self.plant_config.time_step,
+                 f"must equal time_step ({self.time_step:g} s): set time_step, the loop's "
+                 "period, which the plant's step is")
+        if self.plant_config.discrete_contact_approximation != "sap":
+            _bad("plant_config.discrete_contact_approximation",
+                 self.plant_config.discrete_contact_approximation,
+                 "must be 'sap' (the ball constraints need Drake's SAP solver)")
+
+    def __eq__(self, other: object) -> bool:
         # Drake's config structs compare by identity: compare the plain data.
         if not isinstance(other, ScenarioConfig):
             return NotImplemented
@@ -321,7 +329,7 @@ class ScenarioConfig:
         return dataclasses.replace(copy.deepcopy(self), **changes).validate()
 
 
-def _inline_geometry(fields):
+def _inline_geometry(fields: dict[str, typing.Any]) -> "GspGeometry":
     import tempfile
 
     from gsp_drake.geometry import GspGeometry
@@ -332,25 +340,9 @@ def _inline_geometry(fields):
         return GspGeometry.from_yaml(path)
 
 
-def _is_number(value):
-    """What drake's loader reads as a float: numbers, and text such as "1e9" (YAML 1.1 reads
-    it as text)."""
-    if isinstance(value, bool):
-        return False
-    if isinstance(value, (int, float)):
-        return True
-    try:
-        float(value)
-    except (TypeError, ValueError):
-        return False
-    return isinstance(value, str)
-
-
-def _type_problems(raw, schema, prefix=""):
+def _type_problems(raw: object, schema: typing.Any, prefix: str = "") -> str | None:
     """Names the first field of a YAML mapping ``raw`` whose value cannot have the schema's
     type (pydrake's loader says "could not convert string to float" without the field)."""
-    import typing
-
     if not isinstance(raw, dict) or not dataclasses.is_dataclass(schema):
         return None
     hints = typing.get_type_hints(schema)
@@ -368,7 +360,7 @@ def _type_problems(raw, schema, prefix=""):
             if option is typing.Any or not (option in (float, int, str) or origin is list
                                             or dataclasses.is_dataclass(option)):
                 break  # Drake's own schemas (plant_config ...): its loader names their fields
-            if option is float and _is_number(value):
+            if option is float and reads_as_float(value):
                 break
             if option is int and isinstance(value, int) and not isinstance(value, bool):
                 break
@@ -381,7 +373,7 @@ def _type_problems(raw, schema, prefix=""):
                         if dataclasses.is_dataclass(item) else None
                     if problem:
                         return problem
-                    if item is float and not _is_number(element):
+                    if item is float and not reads_as_float(element):
                         return f"{where}[{k}] = {element!r}: must be a number"
                 break
             if dataclasses.is_dataclass(option) and isinstance(value, dict):
@@ -405,7 +397,7 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
 
 
-def _scenario_path(name_or_path, relative_to=None):
+def _scenario_path(name_or_path: str | Path, relative_to: str | Path | None = None) -> Path:
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
         if name_or_path not in scenario_names():
@@ -425,7 +417,8 @@ _REPLACED = {"faults.sensor_noise_seed": "random_seed (one seed for every random
                                          "the run)"}
 
 
-def _overlay(config, raw, where, folder):
+def _overlay(config: ScenarioConfig, raw: object, where: str, folder: Path | None
+             ) -> ScenarioConfig:
     """``config`` with the YAML mapping ``raw`` written over it (only what ``raw`` says)."""
     if not isinstance(raw, dict):
         raise ValueError(f"malformed {where}: must be a mapping of scenario fields")
@@ -474,7 +467,7 @@ def _overlay(config, raw, where, folder):
 
 
 def load_scenario(name_or_path: str | Path, *, overlay: str | None = None,
-                  _chain: tuple = ()) -> "ScenarioConfig":
+                  _chain: tuple[Path, ...] = ()) -> "ScenarioConfig":
     """A scenario by name (gsp_drake/simulation/scenarios/NAME.yaml) or from a YAML path.
 
     A file may start from another (``base: complex_trajectory`` or a path, relative to it) and
@@ -525,7 +518,7 @@ def dump_scenario(scenario: ScenarioConfig) -> str:
     return yaml.safe_dump(data, sort_keys=False)
 
 
-def scenario_data(scenario: ScenarioConfig) -> dict:
+def scenario_data(scenario: ScenarioConfig) -> dict[str, typing.Any]:
     """Plain data of every field (Drake's config structs through their own YAML dump)."""
     from pydrake.common.yaml import yaml_dump_typed
 
@@ -534,7 +527,7 @@ def scenario_data(scenario: ScenarioConfig) -> dict:
         value = getattr(scenario, field.name)
         if field.name in ("plant_config", "simulator_config"):
             data[field.name] = yaml.safe_load(yaml_dump_typed(value))
-        elif dataclasses.is_dataclass(value):
+        elif dataclasses.is_dataclass(value) and not isinstance(value, type):
             data[field.name] = dataclasses.asdict(value)
         else:
             data[field.name] = copy.deepcopy(value)
@@ -553,3 +546,12 @@ def parse_scenario(text: str) -> ScenarioConfig:
 def run_steps(scenario: ScenarioConfig) -> int:
     """How many steps of ``time_step`` the scenario's duration takes."""
     return int(round(scenario.duration / scenario.time_step))
+
+
+def desired_samples(scenario: ScenarioConfig, geometry: "GspGeometry") -> DesiredSamples:
+    """The desired samples of the scenario's trajectory on the platform ``geometry`` (the
+    one its model assumes), the closed-form values at every step of the run and one step past
+    its end (the Simulator evaluates the last step's outputs at t_end): the one definition of
+    what a run tracks, for the closed loop and for both programs over LCM."""
+    return DesiredSamples.evaluate(PoseTrajectory(geometry, scenario.trajectory),
+                                   scenario.time_step, run_steps(scenario) + 1)

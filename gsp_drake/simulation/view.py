@@ -6,19 +6,22 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.geometry import Cylinder, Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem
+
+from gsp_drake.geometry import GspGeometry
+from gsp_drake.model.plant import GspPlant
 
 GHOST = "/desired_platform"
 ESTIMATE = "/fk_estimate"
 
 
-def pose_transform(vector):
+def pose_transform(vector: np.ndarray) -> RigidTransform:
     """RigidTransform of (p, quaternion w-x-y-z)."""
     q = np.asarray(vector[3:], float)
     return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(vector[:3], float))
 
 
-def add_scene_extras(meshcat: Meshcat, geometry, with_estimate=True):
+def add_scene_extras(meshcat: Meshcat, geometry: GspGeometry, with_estimate: bool = True) -> None:
     """The ghost platform (translucent green, slightly wider and thicker than the platform so
     that its rim shows while tracking), the estimate's frame (a triad), and a camera that
     frames the platform."""
@@ -52,7 +55,8 @@ class GhostUpdater(LeafSystem):
         - pose_estimate (optional)
     """
 
-    def __init__(self, meshcat: Meshcat, period=1 / 30, with_estimate=True):
+    def __init__(self, meshcat: Meshcat, period: float = 1 / 30, with_estimate: bool = True
+                 ) -> None:
         super().__init__()
         self._meshcat = meshcat
         self.desired_pose_input = self.DeclareVectorInputPort("desired_pose", 7)
@@ -61,14 +65,15 @@ class GhostUpdater(LeafSystem):
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
         self.DeclareInitializationPublishEvent(self._publish)
 
-    def _publish(self, context):
+    def _publish(self, context: Context) -> None:
         self._meshcat.SetTransform(GHOST, pose_transform(self.desired_pose_input.Eval(context)))
         if self.pose_estimate_input is not None:
             self._meshcat.SetTransform(ESTIMATE,
                                        pose_transform(self.pose_estimate_input.Eval(context)))
 
 
-def add_visualizer(builder, gsp, meshcat: Meshcat, publish_period=None):
+def add_visualizer(builder: DiagramBuilder, gsp: GspPlant, meshcat: Meshcat,
+                   publish_period: float | None = None) -> MeshcatVisualizer:
     """Drake's MeshcatVisualizer on the plant's scene graph (illustration geometry)."""
     params = MeshcatVisualizerParams()
     if publish_period is not None:

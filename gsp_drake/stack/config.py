@@ -2,6 +2,9 @@
 start, at the loop's period."""
 
 import dataclasses
+from typing import Any
+
+from gsp_drake.errors import shorten
 
 
 @dataclasses.dataclass
@@ -10,7 +13,24 @@ class ControllerConfig:
     parameters over the defaults (a number, or six for a per-leg parameter)."""
 
     name: str = ""
-    parameters: dict = dataclasses.field(default_factory=dict)
+    parameters: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def validate(self) -> "ControllerConfig":
+        """ValueError naming the field unless ``name`` is text and ``parameters`` a mapping
+        of parameter names (whether the controller exists and takes them is the registry's
+        check, ``control.registry.check_controller``).
+
+        Returns:
+            This section (checked).
+        """
+        if not isinstance(self.name, str):
+            raise ValueError(f"controller.name = {shorten(self.name)}: must be text (a "
+                             "shipped name or package.module:Class)")
+        if not isinstance(self.parameters, dict) or \
+                not all(isinstance(key, str) for key in self.parameters):
+            raise ValueError(f"controller.parameters = {shorten(self.parameters)}: must be a "
+                             "mapping of parameter names to values")
+        return self
 
 
 @dataclasses.dataclass

@@ -10,11 +10,12 @@ commands leg forces (the other side of the station's boundary).
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
 from gsp_drake.control.base import LegController
 from gsp_drake.geometry import GspGeometry
+from gsp_drake.model.ports import ExportedPorts
 from gsp_drake.stack.config import StackConfig
 from gsp_drake.stack.desired_trajectory import DesiredSamples, make_desired_trajectory
 from gsp_drake.stack.dynamics_model import LegSpaceDynamicsSystem
@@ -22,7 +23,7 @@ from gsp_drake.stack.estimator import FkEstimator
 
 
 @dataclasses.dataclass
-class ControllerStack:
+class ControllerStack(ExportedPorts):
     """The stack's Diagram (a subsystem of the loop) and handles to what is inside it.
 
     The desired trajectory, the FK estimator, the leg-space model and the controller: what a
@@ -54,19 +55,6 @@ class ControllerStack:
     trajectory: Diagram
     estimator: FkEstimator | None
     dynamics_model: LegSpaceDynamicsSystem | None
-
-    def port(self, name: str) -> InputPort | OutputPort:
-        """An exported port of the stack by name.
-
-        Args:
-            name: an input or output port's name (see the block above).
-
-        Returns:
-            The Diagram's port.
-        """
-        if self.diagram.HasInputPort(name):
-            return self.diagram.GetInputPort(name)
-        return self.diagram.GetOutputPort(name)
 
 
 def add_controller_stack(builder: DiagramBuilder, config: StackConfig,

@@ -10,6 +10,7 @@ from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 from pydrake.trajectories import BsplineTrajectory
 
 from gsp_drake.errors import shorten
+from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.poses import inverse_kinematics
 from gsp_drake.kinematics.trajectories import PoseTrajectory
 
@@ -30,7 +31,10 @@ class DesiredSamples:
     desired_pose: np.ndarray
 
     @classmethod
-    def evaluate(cls, trajectory: PoseTrajectory, time_step: float, steps: int):
+    def evaluate(cls, trajectory: PoseTrajectory, time_step: float, steps: int
+                 ) -> "DesiredSamples":
+        """The closed-form values of ``trajectory`` at t_k = k ``time_step``, k = 0 ...
+        ``steps``."""
         time = np.arange(steps + 1) * time_step  # as Drake's periodic events compute t_k
         values = [trajectory.evaluate(t) for t in time]
         return cls(time=time,
@@ -40,7 +44,8 @@ class DesiredSamples:
                    desired_pose=np.array([np.concatenate([v[3], v[4]]) for v in values]))
 
     @classmethod
-    def from_poses(cls, geometry, poses, time_step: float) -> "DesiredSamples":
+    def from_poses(cls, geometry: GspGeometry, poses: np.ndarray, time_step: float
+                   ) -> "DesiredSamples":
         """The desired samples of commanded poses sampled at every step (a motion-cueing
         filter's output): ``poses`` (N + 1, 7: p, unit quaternion w-x-y-z) at t_k = k h for k
         = 0 ... N, one step beyond the N samples returned (k = 0 ... N - 1). Leg lengths by
@@ -77,7 +82,8 @@ class DesiredSamples:
                    desired_leg_accelerations=(after - 2.0 * now + before) / (h * h),
                    desired_pose=poses[:-1].copy())
 
-    def stacked(self):
+    def stacked(self) -> np.ndarray:
+        """The samples side by side (N, 25), in ``PORTS``' order."""
         return np.hstack([getattr(self, name) for name, _ in PORTS])
 
 

@@ -1,7 +1,9 @@
 """The FK estimator of the closed loop: measured leg lengths (readings) -> platform pose."""
 
+from typing import Any
+
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from gsp_drake.errors import DivergenceError
 from gsp_drake.geometry import GspGeometry
@@ -64,20 +66,20 @@ class FkEstimator(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._cold_start)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
-    def _cold_start(self, context, discrete_state):
+    def _cold_start(self, context: Context, discrete_state: Any) -> None:
         self._store(context, discrete_state, warm=False)
 
-    def _update(self, context, discrete_state):
+    def _update(self, context: Context, discrete_state: Any) -> None:
         self._store(context, discrete_state, warm=self.mode == "warm")
 
-    def _store(self, context, discrete_state, warm):
+    def _store(self, context: Context, discrete_state: Any, warm: bool) -> None:
         r = self.leg_lengths_input.Eval(context)
         pose = discrete_state.get_mutable_value(self._pose)
         status = discrete_state.get_mutable_value(self._status)
         rho = discrete_state.get_mutable_value(self._guess)
         fk = self.fk
         status[3] = 0.0
-        solved = warm and fk.estimate_into(
+        solved: bool | np.bool_ = warm and fk.estimate_into(
             r, context.get_discrete_state(self._guess).get_value(), pose, status, rho)
         if not solved:
             status[3] = 1.0 if warm else 0.0

@@ -3,12 +3,12 @@ disturbance and drives) and the plant's mismatch from the nominal model, set in 
 
 import dataclasses
 
+from gsp_drake.checks import check_number
 from gsp_drake.station.disturbance_config import DisturbanceConfig
 from gsp_drake.station.drives.config import DriveConfig
 from gsp_drake.station.faults_config import FaultsConfig
 
-MAX_MASS_SCALE = 10.0
-  # the largest mass mismatch a run may have
+MAX_MASS_SCALE = 10.0  # the largest mass mismatch a run may have
 
 
 @dataclasses.dataclass
@@ -17,6 +17,16 @@ class UncertaintyConfig:
     mass and rotational inertia (platform and leg sections) is ``mass_scale`` times nominal."""
 
     mass_scale: float = 1.2
+
+    def validate(self) -> "UncertaintyConfig":
+        """ValueError naming the field unless ``mass_scale`` is in (0, ``MAX_MASS_SCALE``].
+
+        Returns:
+            This section (checked).
+        """
+        check_number("uncertainty.mass_scale", self.mass_scale, low=0.0, high=MAX_MASS_SCALE,
+                     low_open=True)
+        return self
 
 
 @dataclasses.dataclass

@@ -2,18 +2,19 @@
 magnitudes are Context parameters."""
 
 import math
+from typing import Any
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from gsp_drake.model.plant import GspPlant
 from gsp_drake.station.disturbance_config import DisturbanceConfig, check_disturbance
 
 
-def disturbance_vector(config: DisturbanceConfig):
+def disturbance_vector(config: DisturbanceConfig) -> np.ndarray:
     """[torque, force, step_torque, step_force] (12,); without a step both halves are equal."""
     before = np.concatenate([config.torque, config.force]).astype(float)
     if config.step_time is None:
@@ -21,7 +22,7 @@ def disturbance_vector(config: DisturbanceConfig):
     return np.concatenate([before, config.step_torque, config.step_force]).astype(float)
 
 
-def _check(config, where):
+def _check(config: DisturbanceConfig, where: str) -> None:
     try:
         check_disturbance(config)
     except ValueError as error:
@@ -47,7 +48,7 @@ class PlatformDisturbance(LeafSystem):
         - disturbance
     """
 
-    def __init__(self, gsp: GspPlant, config: DisturbanceConfig, time_step: float):
+    def __init__(self, gsp: GspPlant, config: DisturbanceConfig, time_step: float) -> None:
         super().__init__()
         _check(config, "PlatformDisturbance")
         self._body = gsp.platform.index()
@@ -67,7 +68,7 @@ class PlatformDisturbance(LeafSystem):
         self.disturbance_output = self.DeclareVectorOutputPort(
             "disturbance", 6, self._calc_vector, prerequisites_of_calc=prerequisites)
 
-    def set_config(self, root_context, config: DisturbanceConfig):
+    def set_config(self, root_context: Context, config: DisturbanceConfig) -> None:
         """Sets the disturbance magnitudes of the run in the Diagram's ``root_context`` (the
         step time is fixed when the system is built). ValueError for what a scenario file
         could not hold (``check_disturbance``: 3 finite numbers per vector ...)."""
@@ -80,7 +81,7 @@ class PlatformDisturbance(LeafSystem):
         own.get_mutable_numeric_parameter(self._parameter).SetFromVector(
             disturbance_vector(config))
 
-    def get_config(self, root_context) -> DisturbanceConfig:
+    def get_config(self, root_context: Context) -> DisturbanceConfig:
         """The disturbance magnitudes held in ``root_context`` (with the built step time)."""
         own = self.GetMyContextFromRoot(root_context)
         v = own.get_numeric_parameter(self._parameter).value().tolist()
@@ -89,7 +90,7 @@ class PlatformDisturbance(LeafSystem):
         return DisturbanceConfig(force=v[3:6], torque=v[:3], step_time=self.step_time,
                                  step_force=v[9:12], step_torque=v[6:9])
 
-    def wrench_at(self, root_context, time):
+    def wrench_at(self, root_context: Context, time: np.ndarray | list[float]) -> np.ndarray:
         """(torque, force) (N, 6) at the times ``time`` of a run with the values in
         ``root_context`` (what the ``disturbance`` port gave at each step)."""
         own = self.GetMyContextFromRoot(root_context)
@@ -97,15 +98,15 @@ class PlatformDisturbance(LeafSystem):
         after = np.asarray(time) >= (np.inf if self.step_time is None else self.step_time)
         return np.where(after[:, None], values[6:], values[:6])
 
-    def _switch(self, context, discrete_state):
+    def _switch(self, context: Context, discrete_state: Any) -> None:
         discrete_state.get_mutable_vector(self._phase).SetFromVector([1.0])
 
-    def _wrench(self, context):
+    def _wrench(self, context: Context) -> np.ndarray:
         values = context.get_numeric_parameter(self._parameter).value()
         return values[6:] if context.get_discrete_state(self._phase).GetAtIndex(0) else \
             values[:6]
 
-    def _calc_forces(self, context, output):
+    def _calc_forces(self, context: Context, output: Any) -> None:
         wrench = self._wrench(context)
         applied = ExternallyAppliedSpatialForce()
         applied.body_index = self._body
@@ -113,5 +114,5 @@ class PlatformDisturbance(LeafSystem):
         applied.F_Bq_W = SpatialForce(wrench[:3], wrench[3:])
         output.set_value([applied])
 
-    def _calc_vector(self, context, output):
+    def _calc_vector(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._wrench(context))

@@ -1,16 +1,32 @@
-"""Sensor and actuator faults of a scenario (``FaultsConfig``) as systems of the loop. Only a
-scenario with faults gets them: the fault-free loop is unchanged."""
+"""The systems of a scenario's sensor and actuator faults, and what a kind of fault is to
+them: a sensor fault (``SensorFault``) changes what the leg encoders report, inside one
+discrete-time system (``LegSensorFaults``); an actuation fault (``ActuationFault``) is a
+system of its own between the command and the drives (``FailedLeg``, or a Drake primitive).
+The kinds themselves, one dataclass each with its checks, and the ``faults:`` section they
+come from are ``gsp_drake.station.faults_config``. Only a scenario with faults gets them: the
+fault-free loop is unchanged."""
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
-
-from gsp_drake.station.faults_config import FaultsConfig
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiagramBuilder,
+    InputPort,
+    LeafSystem,
+    OutputPort,
+)
+from pydrake.systems.primitives import RandomSource
 
 
 class LegSensorFaults(LeafSystem):
-    """What faulty leg encoders report: the true leg lengths plus seeded Gaussian noise,
-    quantized, one leg stuck or dropped (NaN) from a time on, and the lengths and velocities
-    delayed by whole steps.
+    """What faulty leg encoders report: the true leg lengths with each of ``faults`` (sensor
+    faults, their ``measure`` in order: seeded Gaussian noise, quantization, one leg stuck or
+    dropped (NaN) from a time on), and the lengths and velocities delayed by whole steps (the
+    faults' ``delay_steps``).
 
     A discrete-time system: every step its update pushes the step's measurement into a buffer
     of ``sensor_delay_steps + 1`` entries (state), and its outputs are the oldest entry (state
@@ -33,12 +49,12 @@ class LegSensorFaults(LeafSystem):
         - measured_leg_velocities
     """
 
-    def __init__(self, faults: FaultsConfig, time_step: float, initial_lengths: np.ndarray):
+    def __init__(self, faults: Sequence["SensorFault"], time_step: float,
+                 initial_lengths: np.ndarray) -> None:
         super().__init__()
-        self.faults = faults
+        self.faults = list(faults)
         self._h = float(time_step)
-        self._depth = faults.sensor_delay_steps + 1
-        self._noise_std = float(faults.sensor_noise_std)
+        self._depth = 1 + sum(f.delay_steps for f in self.faults)
         self.leg_lengths_input = self.DeclareVectorInputPort("leg_lengths", 6)
         self.leg_velocities_input = self.DeclareVectorInputPort("leg_velocities", 6)
         # Standard normal samples, one per step (Drake's RandomSource, seeded by the Diagram's
@@ -56,24 +72,15 @@ class LegSensorFaults(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._first)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
 
-    def _measure(self, context, step, stuck):
+    def _measure(self, context: Context, step: int, stuck: np.ndarray) -> np.ndarray:
         r = self.leg_lengths_input.Eval(context)
-        if self._noise_std:
-            r = r + self._noise_std * self.noise_input.Eval(context)
-        f = self.faults
-        if f.sensor_resolution:
-            r = f.sensor_resolution * np.round(r / f.sensor_resolution)
-        t = step * self._h
-        if f.stuck_leg is not None and t >= f.stuck_time - 1e-9 * self._h:
-            leg = f.stuck_leg - 1
-            if np.isnan(stuck[leg]):
-                stuck[leg] = r[leg]
-            r[leg] = stuck[leg]
-        if f.dropped_leg is not None and t >= f.dropped_time - 1e-9 * self._h:
-            r[f.dropped_leg - 1] = np.nan
+        reading = SensorStep(t=step * self._h, h=self._h,
+                             noise=lambda: self.noise_input.Eval(context), stuck=stuck)
+        for fault in self.faults:
+            r = fault.measure(r, reading)
         return np.concatenate([r, self.leg_velocities_input.Eval(context)])
 
-    def _push(self, context, discrete_state, step):
+    def _push(self, context: Context, discrete_state: Any, step: int) -> None:
         buffer = context.get_discrete_state(self._buffer).get_value().reshape(self._depth, 12)
         stuck = discrete_state.get_mutable_vector(self._stuck).get_mutable_value()
         new = np.roll(buffer, 1, axis=0)
@@ -82,7 +89,7 @@ class LegSensorFaults(LeafSystem):
         discrete_state.get_mutable_vector(self._oldest_lengths).SetFromVector(new[-1, :6])
         discrete_state.get_mutable_vector(self._oldest_velocities).SetFromVector(new[-1, 6:])
 
-    def _first(self, context, discrete_state):
+    def _first(self, context: Context, discrete_state: Any) -> None:
         # Before t = 0 the platform rested where it starts: every earlier measurement is the
         # one of t = 0.
         stuck = discrete_state.get_mutable_vector(self._stuck).get_mutable_value()
@@ -91,7 +98,7 @@ class LegSensorFaults(LeafSystem):
         discrete_state.get_mutable_vector(self._oldest_lengths).SetFromVector(buffer[-1, :6])
         discrete_state.get_mutable_vector(self._oldest_velocities).SetFromVector(buffer[-1, 6:])
 
-    def _update(self, context, discrete_state):
+    def _update(self, context: Context, discrete_state: Any) -> None:
         self._push(context, discrete_state, int(round(context.get_time() / self._h)) + 1)
 
 
@@ -108,7 +115,7 @@ class FailedLeg(LeafSystem):
         - applied_leg_forces
     """
 
-    def __init__(self, leg: int, failed_time: float):
+    def __init__(self, leg: int, failed_time: float) -> None:
         super().__init__()
         self._leg = leg - 1
         self._time = float(failed_time)
@@ -117,8 +124,53 @@ class FailedLeg(LeafSystem):
             "applied_leg_forces", 6, self._calc, prerequisites_of_calc={
                 self.time_ticket(), self.leg_forces_input.ticket()})
 
-    def _calc(self, context, output):
+    def _calc(self, context: Context, output: BasicVector) -> None:
         f = self.leg_forces_input.Eval(context).copy()
         if context.get_time() >= self._time - 1e-12:
             f[self._leg] = 0.0
         output.SetFromVector(f)
+
+
+# --- The kinds of fault ------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class SensorStep:
+    """What a sensor fault's ``measure`` may read at a step of ``LegSensorFaults``: its time
+    t_k = k h (s), the step h (s), the noise input's standard normal samples (read when
+    called) and the values a stuck leg keeps (NaN until it sticks; state, written in place)."""
+
+    t: float
+    h: float
+    noise: Callable[[], np.ndarray]
+    stuck: np.ndarray
+
+
+class SensorFault:
+    """A fault of the leg encoders: ``measure`` changes the step's measured leg lengths; it
+    may add a noise source (``noise_source``) or delay the measurements (``delay_steps``)."""
+
+    fields: ClassVar[tuple[str, ...]] = ()  # its fields of ``faults:``
+
+    @property
+    def delay_steps(self) -> int:
+        """How many steps it delays what the controller sees."""
+        return 0
+
+    def measure(self, r: np.ndarray, step: SensorStep) -> np.ndarray:
+        """The measured leg lengths ``r`` with this fault (these unchanged)."""
+        return r
+
+    def noise_source(self, builder: DiagramBuilder, *, time_step: float
+                     ) -> RandomSource | None:
+        """The source of the ``noise`` input it adds to ``builder`` (none)."""
+        return None
+
+
+class ActuationFault:
+    """A fault between the command and the drives: a system of its own (``add``)."""
+
+    fields: ClassVar[tuple[str, ...]] = ()  # its fields of ``faults:``
+
+    def add(self, builder: DiagramBuilder) -> tuple[InputPort, OutputPort]:
+        """Adds its system to ``builder``: (the leg forces' input, the forces passed on)."""
+        raise NotImplementedError

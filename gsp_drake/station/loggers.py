@@ -8,7 +8,7 @@ from gsp_drake.station.builder import Station
 
 
 def add_station_loggers(builder: DiagramBuilder, station: Station, *, time_step: float,
-                        leg_forces: OutputPort, extra: dict | None = None,
+                        leg_forces: OutputPort, extra: dict[str, OutputPort] | None = None,
                         forced: bool = False) -> dict[str, VectorLogSink]:
     """A logger per signal of the station that ``collect_signals`` and the run's metrics
     read (``leg_forces``: the port of the commanded forces), plus ``extra`` (name: port), each
@@ -24,9 +24,8 @@ def add_station_loggers(builder: DiagramBuilder, station: Station, *, time_step:
         logged["measured_leg_lengths"] = station.port("leg_lengths")
     if not station.commanded_is_applied:
         logged["applied_leg_forces"] = station.port("applied_leg_forces")
-    if station.drives is not None:
-        logged["drive_currents"] = station.port("drive_currents")
-        logged["status"] = station.port("status")
+    for name in station.drive.logged_ports:  # an electric drive's currents and status
+        logged[name] = station.port(name)
     logged.update(extra or {})
     h = time_step
     if forced:

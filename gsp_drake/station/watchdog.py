@@ -1,7 +1,7 @@
 """The loop-closure watchdog: logs the compliant ball constraints' gaps and stops a diverging
 run at the step it diverges."""
 
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from gsp_drake.errors import DivergenceError
 from gsp_drake.model.plant import GspPlant, loop_closure_gaps_from_positions, worst_gap
@@ -22,7 +22,7 @@ class LoopClosureWatchdog(LeafSystem):
         - loop_closure_gaps
     """
 
-    def __init__(self, gsp: GspPlant, limit: float = 1e-3):
+    def __init__(self, gsp: GspPlant, limit: float = 1e-3) -> None:
         super().__init__()
         self.limit = float(limit)
         self._nq = gsp.plant.num_positions()
@@ -33,7 +33,7 @@ class LoopClosureWatchdog(LeafSystem):
             "loop_closure_gaps", 6, self._calc_gaps,
             prerequisites_of_calc={self.plant_state_input.ticket()})
 
-    def _calc_gaps(self, context, output):
+    def _calc_gaps(self, context: Context, output: BasicVector) -> None:
         x = self.plant_state_input.Eval(context)
         gaps = loop_closure_gaps_from_positions(x[:self._nq], *self._kernel_arguments)
         worst = worst_gap(gaps)

@@ -10,7 +10,9 @@ import fcntl
 import hashlib
 import io
 import os
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any, TextIO
 
 import yaml
 
@@ -24,29 +26,31 @@ class StudyMismatchError(ValueError):
     """``DIR`` holds the results of another study."""
 
 
-def row_checksum(cells) -> str:
+def row_checksum(cells: Sequence[str]) -> str:
     """The checksum of a row's cells (every column but the checksum's own)."""
     return hashlib.sha256("\x1f".join(cells).encode()).hexdigest()[:16]
 
 
-def _line(header, row):
+def _line(header: Sequence[str], row: dict[str, Any]) -> str:
     cells = ["" if row.get(k) is None else str(row.get(k, "")) for k in header[:-1]]
     buffer = io.StringIO()
     csv.writer(buffer, lineterminator="\n").writerow([*cells, row_checksum(cells)])
     return buffer.getvalue()
 
 
-def whole_rows(path, header):
+def whole_rows(path: str | Path, header: list[str]
+               ) -> tuple[dict[str, dict[str, str]], int]:
     """(rows by run id, number of lines dropped): the rows of ``path`` that parse with every
     column and whose checksum matches, the first of each run id. ValueError if the header is
     not ``header``."""
-    rows, dropped = {}, 0
+    rows: dict[str, dict[str, str]] = {}
+    dropped = 0
     with open(path, newline="") as handle:
         reader = csv.reader(handle)
         first = next(reader, None)
         if first is None:
             return rows, 0
-        if first != header:
+        if files.csv_header_problem(first, required=header, exact=True) is not None:
             raise StudyMismatchError(f"{path}: its columns are not this study's "
                                      f"({shorten(first)}); use --new to start the folder "
                                      "over, or another --out")
@@ -64,11 +68,11 @@ class ResultsFile:
     atomically without the others), ``append`` adds one row in one write, flushed to disk;
     on a full disk the cut row is taken back before the error is raised."""
 
-    def __init__(self, path, header):
+    def __init__(self, path: str | Path, header: Sequence[str]) -> None:
         self.path = Path(path)
         self.header = [*header, CHECKSUM]
-        self.rows: dict[str, dict] = {}
-        self._handle = None
+        self.rows: dict[str, dict[str, str]] = {}
+        self._handle: TextIO | None = None
 
     def load(self) -> int:
         """Reads the whole rows; returns how many lines were dropped."""
@@ -83,12 +87,13 @@ class ResultsFile:
                 _line(self.header, row) for row in self.rows.values()))
         return dropped
 
-    def _head(self):
+    def _head(self) -> str:
         buffer = io.StringIO()
         csv.writer(buffer, lineterminator="\n").writerow(self.header)
         return buffer.getvalue()
 
-    def append(self, row: dict):
+    def append(self, row: dict[str, Any]) -> None:
+        """Adds ``row`` (column -> value; "run" its id) in one write, flushed to disk."""
         if self._handle is None:
             self._handle = open(self.path, "a", newline="")  # noqa: SIM115 (closed in close)
         line = _line(self.header, row)
@@ -99,31 +104,33 @@ class ResultsFile:
             os.fsync(self._handle.fileno())
         except OSError as error:
             self._take_back(offset)
-            if files.is_disk_full(error):
+            if error.errno is not None and files.is_disk_full(error):
                 raise files.DiskFullError(error.errno, os.strerror(error.errno),
                                           str(self.path)) from None
             raise
         self.rows[row["run"]] = dict(zip(self.header, next(csv.reader([line]))))
 
-    def _take_back(self, offset):
+    def _take_back(self, offset: int) -> None:
         """Truncates a row a failed write left cut (truncating frees space: it works on a
         full disk)."""
         try:
-            self._handle.close()
+            if self._handle is not None:
+                self._handle.close()
         except OSError:
             pass
         self._handle = None
         with contextlib.suppress(OSError):
             os.truncate(self.path, offset)
 
-    def close(self):
+    def close(self) -> None:
+        """Closes the file (appending opens it again)."""
         if self._handle is not None:
             self._handle.close()
             self._handle = None
 
 
 @contextlib.contextmanager
-def folder_lock(folder):
+def folder_lock(folder: str | Path) -> Iterator[None]:
     """Holds ``folder/.lock`` (``fcntl.flock``) for one writer; ValueError naming the process
     that holds it otherwise. The lock goes with the process, however it ends."""
     path = Path(folder) / ".lock"
@@ -146,10 +153,10 @@ def folder_lock(folder):
         os.close(descriptor)
 
 
-def _differences(old, new, prefix=""):
+def _differences(old: Any, new: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
     """Dotted paths where two resolved specs differ, with both values."""
     if isinstance(old, dict) and isinstance(new, dict):
-        found = []
+        found: list[tuple[str, Any, Any]] = []
         for key in list(old) + [k for k in new if k not in old]:
             path = f"{prefix}{key}"
             if key not in old or key not in new:
@@ -163,7 +170,8 @@ def _differences(old, new, prefix=""):
 STUDY_FILE = "sweep.yaml"
 
 
-def bind_folder(folder, resolved, digest, *, new=False, log=print):
+def bind_folder(folder: str | Path, resolved: dict[str, Any], digest: str, *, new: bool = False,
+                log: Callable[[str], None] = print) -> None:
     """Binds ``folder`` to the study ``resolved`` (hash ``digest``): a new folder gets
     ``sweep.yaml``; the same study resumes; another study is refused naming what differs,
     unless ``new``, which moves the old study's files to ``previous-<date>/`` first. Call
@@ -195,9 +203,9 @@ def bind_folder(folder, resolved, digest, *, new=False, log=print):
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         kept = folder / f"previous-{stamp}"
         kept.mkdir()
-        for path in sorted(folder.iterdir()):
-            if path.is_file() and path.name != ".lock" and not path.name.startswith("."):
-                path.rename(kept / path.name)
+        for entry in sorted(folder.iterdir()):
+            if entry.is_file() and entry.name != ".lock" and not entry.name.startswith("."):
+                entry.rename(kept / entry.name)
         log(f"--new: the previous study's files are in {kept}")
     files.write_text(study, yaml.safe_dump({"sha256": digest, "study": resolved},
                                            sort_keys=False))

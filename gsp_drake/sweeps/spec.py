@@ -20,6 +20,7 @@ import typing
 from collections.abc import Iterator
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -82,7 +83,7 @@ def versions() -> dict[str, str]:
     return found
 
 
-def _digest(data) -> str:
+def _digest(data: object) -> str:
     text = json.dumps(data, sort_keys=True, allow_nan=False, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -121,12 +122,12 @@ class Sweep:
     def run_count(self) -> int:
         return sum(self.counts.values())
 
-    def _relevant(self, controller, key):
+    def _relevant(self, controller: str, key: str) -> bool:
         if not key.startswith("controller."):
             return True
         return key.split(".", 1)[1] in _parameter_names(controller)
 
-    def _draws(self, controller):
+    def _draws(self, controller: str) -> int:
         """How many random draws each grid point of ``controller`` takes."""
         if not self.samples or not any(self._relevant(controller, k) for k in self.ranges):
             return 1
@@ -140,14 +141,15 @@ class Sweep:
         mine = {c: [k for k in self.grid if k.startswith("controller.")
                     and self._relevant(c, k)] for c in self.controllers}
         draws = {c: self._draws(c) for c in self.controllers}
-        for index, point in enumerate(itertools.product(*(self.grid[k]
-                                                          for k in scenario_keys))):
-            point = dict(zip(scenario_keys, point))
+        for index, row in enumerate(itertools.product(*(self.grid[k]
+                                                        for k in scenario_keys))):
+            point = dict(zip(scenario_keys, row))
             for draw in range(max(draws.values())):
                 drawn = {}
                 if self.samples and self.ranges:
                     rng = np.random.default_rng([self.seed, index, draw])
-                    drawn = {k: float(rng.uniform(*b)) for k, b in self.ranges.items()}
+                    drawn = {k: float(rng.uniform(b[0], b[1]))
+                             for k, b in self.ranges.items()}
                 for controller in self.controllers:
                     if draw >= draws[controller]:
                         continue
@@ -184,11 +186,11 @@ class Sweep:
                                            **controller_values(values)}}})
 
 
-def _parameter_names(controller):
+def _parameter_names(controller: str) -> list[str]:
     return resolve_controller(controller).parameter_names()
 
 
-def _field_type(key):
+def _field_type(key: str) -> Any:
     """The type of a dotted scenario field (``uncertainty.mass_scale``), or None."""
     schema = ScenarioConfig
     for part in key.split("."):
@@ -207,7 +209,7 @@ def _field_type(key):
     return schema
 
 
-def _controller_type(key, controllers):
+def _controller_type(key: str, controllers: list[str]) -> Any:
     name = key.split(".", 1)[1]
     for controller in controllers:
         hints = resolve_controller(controller).parameter_types()
@@ -218,7 +220,7 @@ def _controller_type(key, controllers):
     return None
 
 
-def _key_type(key, controllers, where):
+def _key_type(key: str, controllers: list[str], where: str) -> Any:
     if key.startswith("controller."):
         kind = _controller_type(key, controllers)
         if kind is None:
@@ -233,7 +235,7 @@ def _key_type(key, controllers, where):
     return kind
 
 
-def _typed_values(key, values, kind, where):
+def _typed_values(key: str, values: list, kind: Any, where: str) -> list:
     """``values`` read with yaml_load_typed as list[kind]: ValueError naming the key."""
     schema = dataclasses.make_dataclass(
         "Values", [("values", list[kind], dataclasses.field(default_factory=list))])
@@ -244,7 +246,7 @@ def _typed_values(key, values, kind, where):
     return loaded.values
 
 
-def apply_values(scenario, values):
+def apply_values(scenario: ScenarioConfig, values: dict[str, Any]) -> ScenarioConfig:
     """A copy of ``scenario`` with the scenario keys of ``values`` set (ValueError if they make
     it invalid)."""
     scenario = copy.deepcopy(scenario)
@@ -259,12 +261,12 @@ def apply_values(scenario, values):
     return scenario.validate()
 
 
-def controller_values(values):
+def controller_values(values: dict[str, Any]) -> dict[str, Any]:
     """The controller's own parameters among a run's values (``controller.kp`` -> ``kp``)."""
     return {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("controller.")}
 
 
-def spec_path(name_or_path):
+def spec_path(name_or_path: str | Path) -> Path:
     """A shipped spec by name (``robustness``, ...) or a YAML path."""
     path = Path(name_or_path)
     if path.suffix in (".yaml", ".yml"):
@@ -276,11 +278,11 @@ def spec_path(name_or_path):
     return sweep_spec_dir() / f"{name_or_path}.yaml"
 
 
-def _count(lists):
+def _count(lists: list[list]) -> int:
     return math.prod(len(v) for v in lists)
 
 
-def load_sweep(path, *, max_runs: int = DEFAULT_MAX_RUNS,
+def load_sweep(path: str | Path, *, max_runs: int = DEFAULT_MAX_RUNS,
                parameters: dict[str, dict] | None = None,
                scenario_overlay: str | None = None) -> Sweep:
     """Reads and checks a spec once; ValueError naming what is wrong (nothing runs before).
@@ -293,8 +295,8 @@ def load_sweep(path, *, max_runs: int = DEFAULT_MAX_RUNS,
                        scenario_overlay=scenario_overlay)
 
 
-def build_sweep(raw, path, *, max_runs: int = DEFAULT_MAX_RUNS,
-                parameters: dict[str, dict] | None = None, allow_empty_grid=False,
+def build_sweep(raw: object, path: str | Path, *, max_runs: int = DEFAULT_MAX_RUNS,
+                parameters: dict[str, dict] | None = None, allow_empty_grid: bool = False,
                 scenario_overlay: str | None = None) -> Sweep:
     """A checked ``Sweep`` from a spec's data (``path``: where it was read, for messages and
     relative scenario paths). ``allow_empty_grid``: a spec of no grid is one run per
@@ -302,92 +304,19 @@ def build_sweep(raw, path, *, max_runs: int = DEFAULT_MAX_RUNS,
     path = Path(path)
     where = f"sweep spec {path}"
     parameters = parameters or {}
-    if not isinstance(raw, dict):
-        raise ValueError(f"{where}: must be a mapping with scenario, controllers and grid")
-    unknown = sorted(set(raw) - set(SPEC_FIELDS))
-    if unknown:
-        raise ValueError(f"{where}: unknown field {shorten(unknown[0])!r} (fields: "
-                         f"{', '.join(SPEC_FIELDS)})")
-    grid_raw = raw.get("grid") or {}
-    head_raw = {k: v for k, v in raw.items() if k != "grid"}
-    try:
-        head = yaml_load_typed(schema=SweepHead, data=yaml.safe_dump(head_raw))
-    except (RuntimeError, TypeError, ValueError) as error:
-        raise ValueError(f"{where}: {one_line(error)}") from None
-    if not head.scenario:
-        raise ValueError(f"{where}: scenario is missing (a shipped name or a YAML path)")
-    scenario_ref = head.scenario
-    if scenario_ref.endswith((".yaml", ".yml")) and not Path(scenario_ref).is_absolute():
-        scenario_ref = str(path.parent / scenario_ref)
-    scenario = load_scenario(scenario_ref, overlay=scenario_overlay)
-    if head.duration is not None:
-        scenario.duration = head.duration
-        scenario.validate()
-    if not head.controllers:
-        raise ValueError(f"{where}: controllers is empty")
-    if len(set(head.controllers)) != len(head.controllers):
-        twice = next(c for c in head.controllers if head.controllers.count(c) > 1)
-        raise ValueError(f"{where}: controller {twice!r} is listed twice")
-    for controller in head.controllers:
-        try:
-            resolve_controller(controller)
-        except ValueError as error:
-            raise ValueError(f"{where}: {error}") from None
-        if registered_only(controller):
-            raise ValueError(f"{where}: controller {controller!r} is registered in this "
-                             "process only (register_controller): the workers cannot see "
-                             "it; give package.module:Class or an entry point")
-    if not isinstance(grid_raw, dict) or not grid_raw and not allow_empty_grid and not (
-            head.random and head.random.samples):
-        raise ValueError(f"{where}: the grid is empty (and there are no random samples)")
-    grid = {}
-    for key, values in grid_raw.items():
-        if not isinstance(values, list) or not values:
-            raise ValueError(f"{where}: grid {key} must be a non-empty list, got "
-                             f"{shorten(values)}")
-        if len(values) > max_runs:
-            raise ValueError(f"{where}: grid {key} has {len(values)} values, more than "
-                             f"--max-runs {max_runs}")
-        grid[key] = _typed_values(key, values, _key_type(key, head.controllers, where), where)
-        seen = set()
-        for value in grid[key]:
-            text = json.dumps(value)
-            if text in seen:
-                raise ValueError(f"{where}: grid {key} lists {shorten(value)} twice")
-            seen.add(text)
-    ranges, samples, seed = {}, 0, 0
-    if head.random is not None:
-        samples, seed = head.random.samples, head.random.seed
-        if samples < 0:
-            raise ValueError(f"{where}: random.samples must be >= 0")
-        if seed < 0:
-            raise ValueError(f"{where}: random.seed must be >= 0, got {seed}")
-        for key, bounds in head.random.ranges.items():
-            kind = _key_type(key, head.controllers, where)
-            if kind not in (float, int) or len(bounds) != 2 or not bounds[0] <= bounds[1] \
-                    or not all(math.isfinite(b) for b in bounds):
-                raise ValueError(f"{where}: random.ranges {key} must be [low, high] of a "
-                                 f"number field, got {shorten(bounds)}")
-            if key in grid:
-                raise ValueError(f"{where}: {key} is both in the grid and in random.ranges")
-            ranges[key] = [float(b) for b in bounds]
-        if not ranges:
-            samples = 0
+    head, grid_raw = _read_head(raw, where)
+    scenario = _base_scenario(head, path, scenario_overlay)
+    _check_controllers(head.controllers, where)
+    grid = _read_grid(grid_raw, head, where, max_runs=max_runs,
+                      allow_empty_grid=allow_empty_grid)
+    ranges, samples, seed = _read_random(head, grid, where)
     counts = _run_counts(head.controllers, grid, ranges, samples)
     total = sum(counts.values())
     if total > max_runs:
         each = ", ".join(f"{c}: {n:,}" for c, n in counts.items())
         raise ValueError(f"{where}: {total:,} runs ({each}) are more than --max-runs "
                          f"{max_runs:,}; raise it with --max-runs N if you mean it")
-    unknown = sorted(set(parameters) - set(head.controllers))
-    if unknown:
-        raise ValueError(f"{where}: parameters for {unknown[0]!r}, which is not among the "
-                         f"controllers {head.controllers}")
-    for controller, values in parameters.items():
-        try:
-            check_controller(controller, values)
-        except ValueError as error:
-            raise ValueError(f"{where}: {error}") from None
+    _check_parameters(parameters, head.controllers, where)
     _check_values(scenario, head.controllers, grid, ranges, where, parameters)
     geometry = scenario.load_geometry()
     scenario_data = scenario_fields(scenario)
@@ -409,23 +338,140 @@ def build_sweep(raw, path, *, max_runs: int = DEFAULT_MAX_RUNS,
                  {c: dict(parameters.get(c, {})) for c in head.controllers})
 
 
-def _controller_identity(ref, fixed):
+def _read_head(raw: object, where: str) -> tuple[SweepHead, object]:
+    """The spec's fields besides the grid, read typed, and the grid as written."""
+    if not isinstance(raw, dict):
+        raise ValueError(f"{where}: must be a mapping with scenario, controllers and grid")
+    unknown = sorted(set(raw) - set(SPEC_FIELDS))
+    if unknown:
+        raise ValueError(f"{where}: unknown field {shorten(unknown[0])!r} (fields: "
+                         f"{', '.join(SPEC_FIELDS)})")
+    grid_raw = raw.get("grid") or {}
+    head_raw = {k: v for k, v in raw.items() if k != "grid"}
+    try:
+        head = yaml_load_typed(schema=SweepHead, data=yaml.safe_dump(head_raw))
+    except (RuntimeError, TypeError, ValueError) as error:
+        raise ValueError(f"{where}: {one_line(error)}") from None
+    if not head.scenario:
+        raise ValueError(f"{where}: scenario is missing (a shipped name or a YAML path)")
+    return head, grid_raw
+
+
+def _base_scenario(head: SweepHead, path: Path, scenario_overlay: str | None
+                   ) -> ScenarioConfig:
+    """The spec's scenario (a YAML path relative to the spec's folder), the overlay written
+    over it and the spec's duration set."""
+    scenario_ref = head.scenario
+    if scenario_ref.endswith((".yaml", ".yml")) and not Path(scenario_ref).is_absolute():
+        scenario_ref = str(path.parent / scenario_ref)
+    scenario = load_scenario(scenario_ref, overlay=scenario_overlay)
+    if head.duration is not None:
+        scenario.duration = head.duration
+        scenario.validate()
+    return scenario
+
+
+def _check_controllers(controllers: list[str], where: str) -> None:
+    """At least one controller, none twice, each one the workers can build."""
+    if not controllers:
+        raise ValueError(f"{where}: controllers is empty")
+    if len(set(controllers)) != len(controllers):
+        twice = next(c for c in controllers if controllers.count(c) > 1)
+        raise ValueError(f"{where}: controller {twice!r} is listed twice")
+    for controller in controllers:
+        try:
+            resolve_controller(controller)
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+        if registered_only(controller):
+            raise ValueError(f"{where}: controller {controller!r} is registered in this "
+                             "process only (register_controller): the workers cannot see "
+                             "it; give package.module:Class or an entry point")
+
+
+def _read_grid(grid_raw: object, head: SweepHead, where: str, *, max_runs: int,
+               allow_empty_grid: bool) -> dict[str, list]:
+    """The grid's values, each key's read as its field's type, none listed twice."""
+    if not isinstance(grid_raw, dict) or not grid_raw and not allow_empty_grid and not (
+            head.random and head.random.samples):
+        raise ValueError(f"{where}: the grid is empty (and there are no random samples)")
+    grid = {}
+    for key, values in grid_raw.items():
+        if not isinstance(values, list) or not values:
+            raise ValueError(f"{where}: grid {key} must be a non-empty list, got "
+                             f"{shorten(values)}")
+        if len(values) > max_runs:
+            raise ValueError(f"{where}: grid {key} has {len(values)} values, more than "
+                             f"--max-runs {max_runs}")
+        grid[key] = _typed_values(key, values, _key_type(key, head.controllers, where), where)
+        seen = set()
+        for value in grid[key]:
+            text = json.dumps(value)
+            if text in seen:
+                raise ValueError(f"{where}: grid {key} lists {shorten(value)} twice")
+            seen.add(text)
+    return grid
+
+
+def _read_random(head: SweepHead, grid: dict[str, list], where: str
+                 ) -> tuple[dict[str, list[float]], int, int]:
+    """The random samples' (ranges, samples, seed): ranges of number fields outside the
+    grid; no ranges, no samples."""
+    ranges, samples, seed = {}, 0, 0
+    if head.random is not None:
+        samples, seed = head.random.samples, head.random.seed
+        if samples < 0:
+            raise ValueError(f"{where}: random.samples must be >= 0")
+        if seed < 0:
+            raise ValueError(f"{where}: random.seed must be >= 0, got {seed}")
+        for key, bounds in head.random.ranges.items():
+            kind = _key_type(key, head.controllers, where)
+            if kind not in (float, int) or len(bounds) != 2 or not bounds[0] <= bounds[1] \
+                    or not all(math.isfinite(b) for b in bounds):
+                raise ValueError(f"{where}: random.ranges {key} must be [low, high] of a "
+                                 f"number field, got {shorten(bounds)}")
+            if key in grid:
+                raise ValueError(f"{where}: {key} is both in the grid and in random.ranges")
+            ranges[key] = [float(b) for b in bounds]
+        if not ranges:
+            samples = 0
+    return ranges, samples, seed
+
+
+def _check_parameters(parameters: dict[str, dict], controllers: list[str],
+                      where: str) -> None:
+    """Fixed parameters only for the spec's controllers, and valid for each."""
+    unknown = sorted(set(parameters) - set(controllers))
+    if unknown:
+        raise ValueError(f"{where}: parameters for {unknown[0]!r}, which is not among the "
+                         f"controllers {controllers}")
+    for controller, values in parameters.items():
+        try:
+            check_controller(controller, values)
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+
+
+def _controller_identity(ref: str, fixed: dict[str, Any]) -> dict[str, Any]:
     """What defines a controller for a result: its class and its parameters (the defaults
     with the ``fixed`` ones over them)."""
     entry = resolve_controller(ref)
-    defaults = {} if (p := entry.default_parameters()) is None else dataclasses.asdict(p)
+    # ControllerParameters is no dataclass itself; its subclasses (what p is) are.
+    defaults = {} if (p := entry.default_parameters()) is None else dataclasses.asdict(
+        typing.cast(Any, p))
     return {"class": f"{entry.build.__module__}:{entry.build.__qualname__}",
             "parameters": {**defaults, **fixed}}
 
 
-def _run_counts(controllers, grid, ranges, samples):
+def _run_counts(controllers: list[str], grid: dict[str, list],
+                ranges: dict[str, list[float]], samples: int) -> dict[str, int]:
     """Runs per controller, from the spec alone (nothing expanded)."""
     scenario_points = _count([v for k, v in grid.items() if not k.startswith("controller.")])
     counts = {}
     for controller in controllers:
         names = _parameter_names(controller)
 
-        def relevant(key, names=names):
+        def relevant(key: str, names: list[str] = names) -> bool:
             return not key.startswith("controller.") or key.split(".", 1)[1] in names
 
         own = _count([v for k, v in grid.items() if k.startswith("controller.")
@@ -435,11 +481,13 @@ def _run_counts(controllers, grid, ranges, samples):
     return counts
 
 
-def _check_values(scenario, controllers, grid, ranges, where, parameters):
+def _check_values(scenario: ScenarioConfig, controllers: list[str], grid: dict[str, list],
+                  ranges: dict[str, list[float]], where: str,
+                  parameters: dict[str, dict]) -> None:
     """Every value (every combination, up to MAX_CHECKED_COMBINATIONS) makes a valid scenario
     and valid controller parameters; no LeafSystem is built (building one costs memory that
     pydrake never frees)."""
-    def check(values, what):
+    def check(values: dict[str, Any], what: str) -> None:
         try:
             if what == "scenario":
                 apply_values(scenario, values)
@@ -449,7 +497,7 @@ def _check_values(scenario, controllers, grid, ranges, where, parameters):
         except ValueError as error:
             raise ValueError(f"{where}: run {shorten(values)}: {error}") from None
 
-    def combinations(keys):
+    def combinations(keys: list[str]) -> Iterator[dict[str, Any]]:
         lists = [grid[k] for k in keys]
         if _count(lists) <= MAX_CHECKED_COMBINATIONS:
             yield from (dict(zip(keys, combo)) for combo in itertools.product(*lists))

@@ -17,7 +17,9 @@ import math
 import os
 import re
 import sys
+from collections.abc import Callable, Hashable, Iterable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from tqdm import tqdm
@@ -26,7 +28,12 @@ from gsp_drake import files
 from gsp_drake.control.registry import check_controller, resolve_controller
 from gsp_drake.errors import one_line
 from gsp_drake.metrics import run_metrics
-from gsp_drake.simulation.closed_loop import build_closed_loop, holds_in_context, simulate
+from gsp_drake.simulation.closed_loop import (
+    ClosedLoop,
+    build_closed_loop,
+    holds_in_context,
+    simulate,
+)
 from gsp_drake.simulation.scenarios import parse_scenario
 from gsp_drake.sweeps.results_file import (
     ResultsFile,
@@ -43,6 +50,15 @@ from gsp_drake.sweeps.spec import (  # noqa: F401 (the sweep's public names)
     load_sweep,
     spec_path,
 )
+
+if TYPE_CHECKING:  # dask is imported when a sweep runs
+    from dask.distributed import Client, LocalCluster
+
+Log = Callable[[str], None]
+# A study bound to its folder: (sweep, folder, results file, runs to go).
+_Bound = tuple[Sweep, Path, ResultsFile, int]
+# Where a run's row goes: each results file with the values it records there.
+_Targets = list[tuple[ResultsFile, dict[str, Any]]]
 
 METRICS = ("average_tracking_error_m", "convergence_time_steps", "control_effort_N2s",
            "force_total_variation_N", "peak_tracking_error_final_1s_m",
@@ -62,7 +78,8 @@ class SweepInterrupted(KeyboardInterrupt):
     """A sweep stopped by Ctrl-C or SIGTERM: ``complete`` of ``total`` runs are in its
     results (each row whole)."""
 
-    def __init__(self, complete, total, results, signal_name):
+    def __init__(self, complete: int, total: int, results: Path | str, signal_name: str
+                 ) -> None:
         super().__init__(f"{signal_name}: {complete} of {total} runs complete in {results} "
                          "(each row whole); the same command resumes")
         self.complete, self.total, self.signal_name = complete, total, signal_name
@@ -77,7 +94,7 @@ def check_address(address: str) -> str:
     return address
 
 
-def worker_count(requested, runs, log=print):
+def worker_count(requested: int | None, runs: int, log: Log = print) -> int:
     """Local workers: ``requested`` (default one per core) capped at the cores this process
     may use and at the number of runs, with a one-line note when capped."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
@@ -94,15 +111,16 @@ def worker_count(requested, runs, log=print):
 
 
 # ----------------------------------------------------------------------------- workers
-_LOOPS = {}  # per worker process: built Diagrams by (scenario, controller, structure)
+# per worker process: built Diagrams by (scenario, controller, structure)
+_LOOPS: dict[tuple[str, str, str], ClosedLoop] = {}
 
 
-def execute(task, scenario_text):
+def execute(task: Task, scenario_text: str) -> dict[str, Any]:
     """Runs one task on a worker: the cached Diagram for its structure, a new Context for its
     values. Returns the results row (a dict)."""
     base = parse_scenario(scenario_text)
-    row = {"run": task.run, "controller": task.controller, "duration": base.duration,
-           "status": "failed", "message": ""}
+    row: dict[str, Any] = {"run": task.run, "controller": task.controller,
+                           "duration": base.duration, "status": "failed", "message": ""}
     row.update({k: _cell(v) for k, v in task.values.items()})
     try:
         apply_values(base, task.values)  # refuses values that make the scenario invalid
@@ -132,7 +150,8 @@ def execute(task, scenario_text):
     return row
 
 
-def _cell(value):
+def _cell(value: Any) -> Any:
+    """A value as a results cell: a list as its JSON text, anything else as it is."""
     return json.dumps(value) if isinstance(value, list) else value
 
 
@@ -153,9 +172,11 @@ class SweepResult:
     ran: int
 
 
-def run_sweep(spec, out, workers=None, scheduler=None, log=print, *, new=False,
-              max_runs=DEFAULT_MAX_RUNS, scheduler_timeout=DEFAULT_SCHEDULER_TIMEOUT_S,
-              client=None) -> Path:
+def run_sweep(spec: str | Path | Sweep, out: str | Path, workers: int | None = None,
+              scheduler: str | None = None, log: Log = print, *, new: bool = False,
+              max_runs: int = DEFAULT_MAX_RUNS,
+              scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT_S,
+              client: "Client | None" = None) -> Path:
     """Runs (or resumes) a sweep (a spec path or name, or a loaded ``Sweep``) into ``out``;
     returns the path of results.csv. ``client``: an existing Dask client to use (not
     closed)."""
@@ -164,18 +185,21 @@ def run_sweep(spec, out, workers=None, scheduler=None, log=print, *, new=False,
                        client=client).results
 
 
-def sweep_study(spec, out, *, workers=None, scheduler=None, log=print, new=False,
-                max_runs=DEFAULT_MAX_RUNS, scheduler_timeout=DEFAULT_SCHEDULER_TIMEOUT_S,
-                client=None) -> SweepResult:
+def sweep_study(spec: str | Path | Sweep, out: str | Path, *, workers: int | None = None,
+                scheduler: str | None = None, log: Log = print, new: bool = False,
+                max_runs: int = DEFAULT_MAX_RUNS,
+                scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT_S,
+                client: "Client | None" = None) -> SweepResult:
     """``run_sweep``, returning the ``SweepResult``."""
     sweep = spec if isinstance(spec, Sweep) else load_sweep(spec, max_runs=max_runs)
     return run_studies([(sweep, out)], workers=workers, scheduler=scheduler, log=log, new=new,
                        scheduler_timeout=scheduler_timeout, client=client)[0]
 
 
-def run_studies(jobs, *, workers=None, scheduler=None, log=print, new=False,
-                scheduler_timeout=DEFAULT_SCHEDULER_TIMEOUT_S, client=None,
-                plots=True) -> list[SweepResult]:
+def run_studies(jobs: Iterable[tuple[Sweep, str | Path]], *, workers: int | None = None,
+                scheduler: str | None = None, log: Log = print, new: bool = False,
+                scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT_S,
+                client: "Client | None" = None, plots: bool = True) -> list[SweepResult]:
     """Runs (or resumes) several sweeps, ``jobs`` = [(Sweep, folder)], on one Dask cluster,
     their runs interleaved; a run that two of them share (the same id) runs once and is
     written to both. Returns a ``SweepResult`` per job."""
@@ -184,9 +208,9 @@ def run_studies(jobs, *, workers=None, scheduler=None, log=print, new=False,
     if not (math.isfinite(scheduler_timeout) and scheduler_timeout > 0):
         raise ValueError(f"--scheduler-timeout must be positive, got {scheduler_timeout}")
     with contextlib.ExitStack() as stack:
-        bound = []
-        for sweep, out in jobs:
-            out = files.writable_folder(out)
+        bound: list[_Bound] = []
+        for sweep, path in jobs:
+            out = files.writable_folder(path)
             results = ResultsFile(out / "results.csv", columns(sweep))
             stack.enter_context(folder_lock(out))
             bind_folder(out, sweep.resolved, sweep.digest, new=new, log=log)
@@ -213,8 +237,9 @@ def run_studies(jobs, *, workers=None, scheduler=None, log=print, new=False,
     return found
 
 
-def connect(*, workers=None, scheduler=None, timeout=DEFAULT_SCHEDULER_TIMEOUT_S, runs=1,
-            log=print):
+def connect(*, workers: int | None = None, scheduler: str | None = None,
+            timeout: float = DEFAULT_SCHEDULER_TIMEOUT_S, runs: int = 1, log: Log = print
+            ) -> "tuple[Client, LocalCluster | None]":
     """(client, cluster): a client of the scheduler at ``scheduler`` (cluster None;
     SchedulerError if it cannot be reached within ``timeout`` s), else of a new LocalCluster of
     ``workers`` processes (``worker_count``: capped at the cores and at ``runs``). The caller
@@ -232,17 +257,18 @@ def connect(*, workers=None, scheduler=None, timeout=DEFAULT_SCHEDULER_TIMEOUT_S
     return Client(cluster), cluster
 
 
-def _connect(workers, scheduler, timeout, runs, log):
+def _connect(workers: int | None, scheduler: str | None, timeout: float, runs: int, log: Log
+             ) -> "tuple[Client, LocalCluster | None]":
     """``connect`` (positional; the older name)."""
     return connect(workers=workers, scheduler=scheduler, timeout=timeout, runs=runs, log=log)
 
 
-def _pending_tasks(bound):
+def _pending_tasks(bound: list[_Bound]) -> Iterator[tuple[Task, _Targets]]:
     """(task, results files) to run, the jobs' runs interleaved, each id once."""
-    seen = set()
+    seen: set[str] = set()
     streams = [((task, results) for task in sweep.tasks() if task.run not in results.rows)
                for sweep, _, results, _ in bound]
-    by_id = {}
+    by_id: dict[str, _Targets] = {}
     if len(bound) > 1:  # a run shared by two jobs runs once and is written to both
         for sweep, _, results, _ in bound:
             for task in sweep.tasks():
@@ -264,21 +290,24 @@ def _pending_tasks(bound):
             yield task, by_id.get(task.run, [(results, task.values)])
 
 
-def _run_todo(bound, todo_count, workers, scheduler, timeout, client, log):
+def _run_todo(bound: list[_Bound], todo_count: int, workers: int | None, scheduler: str | None,
+              timeout: float, client: "Client | None", log: Log) -> None:
+    """Runs the pending tasks on ``client`` (default: one of ``connect``, closed after),
+    ``IN_FLIGHT_PER_WORKER`` a worker at a time, appending each row as its run ends."""
     from dask.distributed import as_completed
 
     own = client is None
-    cluster = None
-    if own:
+    cluster: LocalCluster | None = None
+    if client is None:
         client, cluster = _connect(workers, scheduler, timeout, todo_count, log)
     texts = {id(results): sweep.scenario_text for sweep, _, results, _ in bound}
     todo = _pending_tasks(bound)
     in_flight = IN_FLIGHT_PER_WORKER * max(1, len(client.scheduler_info()["workers"]))
     pending = as_completed()
-    targets = {}
+    targets: dict[Hashable, _Targets] = {}  # by future key
     bar = tqdm(total=todo_count, desc="sweep", unit="run", file=sys.stderr, disable=None)
 
-    def submit(n):
+    def submit(n: int) -> None:
         for _, (task, where) in zip(range(n), todo):
             future = client.submit(execute, task, scenario_text=texts[id(where[0][0])],
                                    pure=False)
@@ -307,7 +336,7 @@ def _run_todo(bound, todo_count, workers, scheduler, timeout, client, log):
                 cluster.close()
 
 
-def read_results(path):
+def read_results(path: str | Path) -> list[dict[str, str]]:
     """The whole rows of a results.csv (dicts by column, checksum included)."""
     path = Path(path)
     with open(path, newline="") as handle:
@@ -319,7 +348,8 @@ def read_results(path):
 
 
 # ----------------------------------------------------------------------------- plots
-def write_plots(results_path, sweep, out, metric="average_tracking_error_m"):
+def write_plots(results_path: str | Path, sweep: Sweep, out: Path,
+                metric: str = "average_tracking_error_m") -> list[str]:
     """A metric against one swept key (a line per controller), heatmaps for two-key grids,
     box plots of the Monte Carlo samples; PNGs in ``out``."""
     import matplotlib
@@ -336,7 +366,7 @@ def write_plots(results_path, sweep, out, metric="average_tracking_error_m"):
     grid_keys = [k for k in sweep.grid_keys if k in numeric]
     written = []
 
-    def value(row):
+    def value(row: dict[str, str]) -> float:
         v = _number(row.get(metric)) if row["status"] == "ok" else None
         return np.nan if v is None else v
 
@@ -354,7 +384,7 @@ def write_plots(results_path, sweep, out, metric="average_tracking_error_m"):
         key = grid_keys[0]
         fig, ax = plt.subplots(figsize=(8, 4.5))
         for c in sweep.controllers:
-            mine = sorted((_number(r[key]), value(r)) for r in rows if r["controller"] == c)
+            mine = sorted((_known_number(r[key]), value(r)) for r in rows if r["controller"] == c)
             ax.plot([m[0] for m in mine], [m[1] for m in mine], "o-",
                     color=colors[c], label=labels[c])
         ax.set(xlabel=key, ylabel=metric, yscale="log", title=f"{metric} against {key}")
@@ -365,15 +395,15 @@ def write_plots(results_path, sweep, out, metric="average_tracking_error_m"):
         written.append("sweep_line.png")
     elif len(grid_keys) >= 2:
         kx, ky = grid_keys[:2]
-        xs = sorted({_number(r[kx]) for r in rows})
-        ys = sorted({_number(r[ky]) for r in rows})
+        xs = sorted({_known_number(r[kx]) for r in rows})
+        ys = sorted({_known_number(r[ky]) for r in rows})
         fig, axes = plt.subplots(1, len(sweep.controllers),
                                  figsize=(3.6 * len(sweep.controllers) + 1, 3.8), squeeze=False)
         for ax, c in zip(axes[0], sweep.controllers):
             grid = np.full((len(ys), len(xs)), np.nan)
             for r in rows:
                 if r["controller"] == c:
-                    grid[ys.index(_number(r[ky])), xs.index(_number(r[kx]))] = value(r)
+                    grid[ys.index(_known_number(r[ky])), xs.index(_known_number(r[kx]))] = value(r)
             image = ax.imshow(np.log10(grid), origin="lower", aspect="auto", cmap="viridis")
             ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], rotation=45, fontsize=7)
             ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
@@ -386,8 +416,9 @@ def write_plots(results_path, sweep, out, metric="average_tracking_error_m"):
     return written
 
 
-def _number(text):
+def _number(text: Any) -> float | None:
     """A cell as a number: a vector (JSON text) gives its Euclidean norm."""
+    value: float | None
     try:
         value = float(text)
     except (TypeError, ValueError):
@@ -397,3 +428,8 @@ def _number(text):
         except (TypeError, ValueError):
             return None
     return value if value is not None and math.isfinite(value) else None
+
+
+def _known_number(text: Any) -> float:
+    """``_number`` of a cell known to hold one (a grid key's: ``write_plots`` keeps those)."""
+    return cast(float, _number(text))

@@ -6,7 +6,7 @@ leg forces and the plant (issue 16, section 3).
         --ElectricLegDrives (current limit, Coulomb friction; compiled)--> applied_leg_forces
         --> plant actuation
 
-What Drake models itself stays in the plant, set in a Context by ``apply_drive_parameters``:
+What Drake models itself stays in the plant, set in a Context by ``ElectricDrive.apply``:
 the motor's rotor inertia reflected through the screw, J (2π/lead)² / η, as each prismatic
 actuator's ``rotor_inertia`` (J/η) and ``gear_ratio`` (2π/lead, rad/m), and the viscous
 friction as the prismatic joint's damping (N s/m). Drake applies the gear ratio to the
@@ -14,20 +14,24 @@ reflected inertia only: the actuation input stays a force along the joint (N), w
 checks. The controllers still command leg forces and their model stays nominal (ideal legs);
 ``DriveParameters`` holds the drives' nominal terms for a controller that wants them.
 
-``drives: {kind: ideal}`` (the default) adds nothing and changes nothing: today's force
-source. ``{kind: electric}`` takes ``DEFAULT_DRIVE_PRESET``; ``{kind: electric, preset: NAME}``
-the numbers of ``presets/NAME.yaml`` (each cited there); any number given overrides the
-preset's.
+``ElectricDrive`` is the kind ``drives: {kind: electric}`` resolves to (the numbers of
+``DEFAULT_DRIVE_PRESET``; ``{kind: electric, preset: NAME}`` those of ``presets/NAME.yaml``,
+each cited there; any number given overrides the preset's): it adds these systems to the
+station, sets the plant's part in a Context, adds the reflected inertia to the hold's and
+reports the current-limit events of a run. ``drives: {kind: ideal}`` (the default,
+``ideal.IdealDrive``) adds nothing and changes nothing: today's force source.
 """
+
+from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
+from typing import Any, ClassVar
 
 import numpy as np
 from numba import njit
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import JointActuator, PrismaticJoint
+from pydrake.multibody.tree import PrismaticJoint
 from pydrake.systems.framework import (
     Context,
     DiagramBuilder,
@@ -37,54 +41,41 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import Gain, LinearSystem
 
+from gsp_drake.checks import is_finite_number
 from gsp_drake.errors import DivergenceError, shorten
 from gsp_drake.model.plant import GspPlant
-from gsp_drake.station.drives.config import STICK_STIFFNESS, DriveParameters
+from gsp_drake.station.drives.base import DriveSection, joint_actuators
+from gsp_drake.station.drives.parameters import (
+    DEFAULT_DRIVE_PRESET,
+    DRIVE_NUMBERS,
+    STICK_STIFFNESS,
+    DriveParameters,
+    check_drive_number,
+    drive_preset_names,
+    load_drive_preset,
+)
 
-__all__ = ["DriveSystems", "ElectricLegDrives", "add_drives", "add_leg_drives",
-           "apply_drive_parameters", "apply_leg_drive_parameters",
-           "set_leg_drive_defaults"]
+__all__ = ["DriveSystems", "ElectricDrive", "ElectricLegDrives", "add_leg_drives",
+           "apply_leg_drive_parameters", "current_limit_events", "set_leg_drive_defaults"]
 
 
 # --- The plant's part: reflected inertia and viscous friction in a Context ------------------
 
-def _actuators_of(plant: MultibodyPlant, joints) -> list[JointActuator]:
-    by_joint = {}
-    for index in plant.GetJointActuatorIndices():
-        actuator = plant.get_joint_actuator(index)
-        by_joint[int(actuator.joint().index())] = actuator
-    missing = [j.name() for j in joints if int(j.index()) not in by_joint]
-    if missing:
-        raise ValueError(f"joints {missing} have no actuator: a drive needs one")
-    return [by_joint[int(j.index())] for j in joints]
-
-
 def apply_leg_drive_parameters(plant: MultibodyPlant, joints: list[PrismaticJoint],
-                               plant_context: Context, params: DriveParameters | None):
+                               plant_context: Context, params: DriveParameters) -> None:
     """Sets, in ``plant_context``, each joint's actuator rotor inertia J/η and gear ratio
     2π/lead (reflected inertia J (2π/lead)²/η) and the joint's damping (the viscous
-    friction); with ``params`` None, the plant's defaults (the model file's values: zero
-    inertia, ratio 1, no damping for the shipped platform). Context-level: the plant stays as
-    loaded from its SDF (a prismatic joint's default damping cannot change after Finalize)."""
-    for joint, actuator in zip(joints, _actuators_of(plant, joints)):
-        if params is None:
-            actuator.SetRotorInertia(plant_context, actuator.default_rotor_inertia())
-            actuator.SetGearRatio(plant_context, actuator.default_gear_ratio())
-            joint.SetDamping(plant_context, joint.default_damping())
-        else:
-            actuator.SetRotorInertia(plant_context, params.rotor_inertia / params.efficiency)
-            actuator.SetGearRatio(plant_context, params.gear_ratio)
-            joint.SetDamping(plant_context, params.viscous_friction)
-
-
-def apply_drive_parameters(gsp: GspPlant, plant_context: Context,
-                           params: DriveParameters | None):
-    """``apply_leg_drive_parameters`` on the platform's six prismatic joints."""
-    apply_leg_drive_parameters(gsp.plant, gsp.prismatic, plant_context, params)
+    friction). Context-level: the plant stays as loaded from its SDF (a prismatic joint's
+    default damping cannot change after Finalize); ``restore_leg_drive_defaults`` (ideal
+    drives) sets the plant's own values back."""
+    for joint, actuator in zip(joints, joint_actuators(plant, joints)):
+        actuator.SetRotorInertia(plant_context, params.rotor_inertia / params.efficiency)
+        actuator.SetGearRatio(plant_context, params.gear_ratio)
+        joint.SetDamping(plant_context, params.viscous_friction)
 
 
 def set_leg_drive_defaults(plant: MultibodyPlant, joints: list[PrismaticJoint],
-                           params: DriveParameters):
+                           params: DriveParameters) -> None:
     """The same numbers as the plant's defaults, so that every new Context has them: for a
     plant not yet finalized (Drake aborts the process, it raises nothing, on a prismatic
     joint's ``set_default_damping`` after Finalize, hence the ValueError here). The actuators
@@ -94,7 +85,7 @@ def set_leg_drive_defaults(plant: MultibodyPlant, joints: list[PrismaticJoint],
         raise ValueError("set_leg_drive_defaults: the plant is finalized; a joint's default "
                          "damping can only be set before Finalize (use "
                          "apply_leg_drive_parameters on the Context instead)")
-    for joint, actuator in zip(joints, _actuators_of(plant, joints)):
+    for joint, actuator in zip(joints, joint_actuators(plant, joints)):
         actuator.set_default_rotor_inertia(params.rotor_inertia / params.efficiency)
         actuator.set_default_gear_ratio(params.gear_ratio)
         joint.set_default_damping(params.viscous_friction)
@@ -103,9 +94,12 @@ def set_leg_drive_defaults(plant: MultibodyPlant, joints: list[PrismaticJoint],
 # --- The compiled drive system: current limit and Coulomb friction --------------------------
 
 @njit(cache=True)
-def drive_step(current, state, anchor, position_index, velocity_index, force_per_amp,
-               current_limit, coulomb, stick_damping, stick_stiffness, presliding, forces,
-               currents, limited):
+def drive_step(current: np.ndarray, state: np.ndarray, anchor: np.ndarray,
+               position_index: np.ndarray, velocity_index: np.ndarray,
+               force_per_amp: np.ndarray, current_limit: np.ndarray, coulomb: np.ndarray,
+               stick_damping: np.ndarray, stick_stiffness: np.ndarray,
+               presliding: np.ndarray, forces: np.ndarray, currents: np.ndarray,
+               limited: np.ndarray) -> bool:
     """One step of the drives, compiled. Per leg: the stick anchor follows the leg where it is
     more than the presliding range F_c/k from it (``anchor``, updated in place); then the
     applied force (N), the limited current (A) and whether the limit clipped it (0/1) into
@@ -152,8 +146,8 @@ class ElectricLegDrives(LeafSystem):
     held in ``initial_currents`` state (``DriveSystems.set_initial_currents``; 0 A default).
 
     - Current limit: the loop's current is clipped to ± ``current_limit``; ``current_limited``
-      is 1 on a leg while it is, 0 otherwise; ``gsp_drake.metrics.current_limit_events``
-      turns its log into events.
+      is 1 on a leg while it is, 0 otherwise; ``current_limit_events`` turns its log into
+      events.
     - Motor force: force_per_amp x the limited current, Kt 2π η / lead.
     - Coulomb friction, a discrete-time stick-slip model (time-stepping friction, as an
       implicit integrator resolves a friction cone on one degree of freedom): each step the
@@ -187,11 +181,11 @@ class ElectricLegDrives(LeafSystem):
     """
 
     def __init__(self, *, params: DriveParameters, state_size: int,
-                 position_indices: np.ndarray, velocity_indices: np.ndarray,
-                 moving_masses: np.ndarray, time_step: float):
+                 position_indices: np.ndarray | list[int],
+                 velocity_indices: np.ndarray | list[int],
+                 moving_masses: np.ndarray | list[float], time_step: float) -> None:
         super().__init__()
-        if not (isinstance(time_step, numbers.Real) and math.isfinite(time_step)
-                and time_step > 0):
+        if not (is_finite_number(time_step) and time_step > 0):
             raise ValueError(f"time_step = {shorten(time_step)}: must be a positive number")
         self.params = params
         self._position_index = np.asarray(position_indices, dtype=np.int64)
@@ -229,7 +223,8 @@ class ElectricLegDrives(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._start)
         self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._step)
 
-    def _run(self, context, discrete_state, current, anchor):
+    def _run(self, context: Context, discrete_state: Any, current: np.ndarray,
+             anchor: np.ndarray) -> None:
         x = self.plant_state_input.Eval(context)
         forces = discrete_state.get_mutable_value(self._forces)
         if not drive_step(current, x, anchor, self._position_index, self._velocity_index,
@@ -242,19 +237,19 @@ class ElectricLegDrives(LeafSystem):
                 f"{context.get_time():.4f} s: {forces}", context.get_time(),
                 "applied_leg_forces")
 
-    def _start(self, context, discrete_state):
+    def _start(self, context: Context, discrete_state: Any) -> None:
         # The legs stick where they start; step 0 takes the current held before t = 0.
         anchor = discrete_state.get_mutable_value(self._anchor)
         anchor[:] = self.plant_state_input.Eval(context)[self._position_index]
         self._run(context, discrete_state,
                   context.get_discrete_state(self._initial_current).get_value(), anchor)
 
-    def _step(self, context, discrete_state):
+    def _step(self, context: Context, discrete_state: Any) -> None:
         anchor = discrete_state.get_mutable_value(self._anchor)
         anchor[:] = context.get_discrete_state(self._anchor).get_value()
         self._run(context, discrete_state, self.leg_currents_input.Eval(context), anchor)
 
-    def set_initial_currents(self, root_context: Context, currents: np.ndarray):
+    def set_initial_currents(self, root_context: Context, currents: np.ndarray) -> None:
         """The current (A) over step 0 (see ``DriveSystems.set_initial_currents``)."""
         own = self.GetMyMutableContextFromRoot(root_context)
         own.SetDiscreteState(self._initial_current, currents)
@@ -269,7 +264,7 @@ class ElectricLegDrives(LeafSystem):
 
 @dataclasses.dataclass
 class DriveSystems:
-    """The drive systems ``add_drives`` added: ``leg_force_command`` is the input to connect
+    """The drive systems ``add_leg_drives`` added: ``leg_force_command`` is the input to connect
     the controller's (or the faults') leg forces to; the outputs are the drive system's."""
 
     params: DriveParameters
@@ -293,7 +288,8 @@ class DriveSystems:
     def current_limited_output(self) -> OutputPort:
         return self.drive.current_limited_output
 
-    def set_initial_currents(self, root_context: Context, currents):
+    def set_initial_currents(self, root_context: Context,
+                             currents: np.ndarray | list[float]) -> None:
         """Sets the currents (A) of step 0 in ``root_context`` (default 0 A: the drives switch
         on at t = 0), e.g. the static-equilibrium forces / force_per_amp to start holding the
         platform: the loop's state (the current of the step under way) and the drive's
@@ -308,7 +304,8 @@ class DriveSystems:
 
 def add_leg_drives(builder: DiagramBuilder, plant: MultibodyPlant,
                    joints: list[PrismaticJoint], params: DriveParameters, *,
-                   time_step: float, moving_masses) -> DriveSystems:
+                   time_step: float, moving_masses: np.ndarray | list[float]
+                   ) -> DriveSystems:
     """Adds electric drives for ``joints`` (prismatic, actuated, the plant's actuators in this
     order: the plant's actuation input takes one force per joint) between a
     ``leg_force_command`` and the plant: Gain 1/force_per_amp, the current loop, and
@@ -323,7 +320,7 @@ def add_leg_drives(builder: DiagramBuilder, plant: MultibodyPlant,
     update takes that output as the current of step k+1, and the loop adds no delay of its
     own (f_c -> ∞ gives the command itself, the ideal source)."""
     n = len(joints)
-    actuators = _actuators_of(plant, joints)
+    actuators = joint_actuators(plant, joints)
     order = [int(a.index()) for a in actuators]
     if plant.num_actuated_dofs() != n or order != sorted(order):
         raise ValueError("the drives need every actuator of the plant, one per joint, in the "
@@ -351,16 +348,88 @@ def add_leg_drives(builder: DiagramBuilder, plant: MultibodyPlant,
     return DriveSystems(params=params, force_to_current=gain, current_loop=loop, drive=drive)
 
 
-def add_drives(builder: DiagramBuilder, gsp: GspPlant, params: DriveParameters | None, *,
-               time_step: float) -> DriveSystems | None:
-    """The platform's six electric leg drives (``add_leg_drives`` on its prismatic joints;
-    the moving mass of a leg is its upper section). With ``params`` None (ideal drives)
-    nothing is added: connect the leg forces to the plant's actuation as before. The plant's
-    part (reflected inertia, viscous friction) goes in each Context through
-    ``apply_drive_parameters``."""
-    if params is None:
-        return None
-    return add_leg_drives(builder, gsp.plant, gsp.prismatic, params, time_step=time_step,
-                          moving_masses=[b.default_mass() for b in gsp.upper])
+# --- The kind: drives: {kind: electric, ...} ------------------------------------------------
+
+def current_limit_events(time: np.ndarray, current_limited: np.ndarray,
+                         commanded_forces: np.ndarray,
+                         params: DriveParameters) -> list[dict[str, float]]:
+    """The current-limit events of a run, per leg that hit it: leg (1-n), first time (s),
+    total time (s) and the worst commanded current (A, |leg force command| / force_per_amp),
+    from the logs of ``current_limited`` and of the leg force command (like
+    ``gsp_drake.metrics.limit_events``' "force_clamped")."""
+    time = np.asarray(time, dtype=float)
+    limited = np.asarray(current_limited, dtype=float) > 0.5
+    commanded = np.abs(np.asarray(commanded_forces, dtype=float)) / params.force_per_amp
+    if limited.shape != commanded.shape or limited.shape[0] != time.shape[0]:
+        raise ValueError(f"time {time.shape}, current_limited {limited.shape} and "
+                         f"commanded_forces {commanded.shape} must have one row per step")
+    step = float(np.median(np.diff(time))) if len(time) > 1 else 0.0
+    events = []
+    for leg in range(limited.shape[1]):
+        hit = limited[:, leg]
+        if hit.any():
+            events.append({"leg": leg + 1, "first_time_s": float(time[hit][0]),
+                           "total_time_s": float(hit.sum() * step),
+                           "worst_commanded_A": float(commanded[hit, leg].max())})
+    return events
 
 
+@dataclasses.dataclass(frozen=True)
+class ElectricDrive:
+    """``drives: {kind: electric, preset: NAME, <numbers>}``: a brushless motor on a ball screw
+    per leg, of the numbers ``params``. It adds the drives' systems between the station's leg
+    forces and the plant (``add_leg_drives``), sets their plant part in a Context (reflected
+    inertia, viscous friction), adds the reflected inertia to what the station's hold is
+    shaped by, and reports a run's current-limit events."""
+
+    kind: ClassVar[str] = "electric"
+    config_fields: ClassVar[tuple[str, ...]] = ("preset", *DRIVE_NUMBERS)
+    logged_ports: ClassVar[tuple[str, ...]] = ("drive_currents", "status")
+    params: DriveParameters
+
+    @classmethod
+    def check_config(cls, config: DriveSection) -> None:
+        """ValueError naming the field: an unknown preset, a number out of its range."""
+        if config.preset is not None:
+            if not isinstance(config.preset, str) or config.preset not in drive_preset_names():
+                raise ValueError(f"drives.preset = {shorten(config.preset)}: unknown preset; "
+                                 f"the presets are {drive_preset_names()}")
+        for field in DRIVE_NUMBERS:
+            value = getattr(config, field)
+            if value is not None:
+                check_drive_number(field, value)
+
+    @classmethod
+    def from_config(cls, config: DriveSection) -> ElectricDrive:
+        """The drive of a checked ``drives:`` section: the preset's numbers
+        (``DEFAULT_DRIVE_PRESET`` when none is named) with the numbers given in their
+        place."""
+        name = config.preset or DEFAULT_DRIVE_PRESET
+        preset = load_drive_preset(name)["parameters"]
+        numbers_ = {field: float(preset[field]["value"] if getattr(config, field) is None
+                                 else getattr(config, field)) for field in DRIVE_NUMBERS}
+        return cls(DriveParameters(preset=name, **numbers_))
+
+    def add(self, builder: DiagramBuilder, gsp: GspPlant, *, time_step: float
+            ) -> DriveSystems:
+        """The platform's six drives in ``builder`` (``add_leg_drives`` on its prismatic
+        joints; the moving mass of a leg is its upper section), connected to the plant's
+        actuation."""
+        return add_leg_drives(builder, gsp.plant, gsp.prismatic, self.params,
+                              time_step=time_step,
+                              moving_masses=[b.default_mass() for b in gsp.upper])
+
+    def apply(self, gsp: GspPlant, plant_context: Context) -> None:
+        """The drives' plant part in ``plant_context`` (``apply_leg_drive_parameters``)."""
+        apply_leg_drive_parameters(gsp.plant, gsp.prismatic, plant_context, self.params)
+
+    def hold_inertia(self, inertia: np.ndarray) -> np.ndarray:
+        """The leg-space ``inertia`` plus the reflected inertia on each leg: what a drive's
+        position loop is tuned to at commissioning."""
+        return inertia + self.params.reflected_inertia_kg * np.eye(len(inertia))
+
+    def events(self, signals: dict[str, np.ndarray]) -> dict[str, list[dict[str, float]]]:
+        """A run's current-limit events from its signals (``status``: the six loop gaps, then
+        the six current-limited flags; ``leg_forces``: the commanded forces)."""
+        return {"current_limited": current_limit_events(
+            signals["time"], signals["status"][:, 6:], signals["leg_forces"], self.params)}

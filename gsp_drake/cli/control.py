@@ -1,0 +1,32 @@
+"""``gsp-drake control``: the controller stack alone, stepped by each status over LCM
+(``gsp_drake.hardware.programs.control``)."""
+
+import argparse
+
+from gsp_drake.cli.common import Subparsers, finish, given, positive_float, warn
+from gsp_drake.cli.program_options import FLAGS, add_program_arguments, program_options
+
+
+def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
+    """Adds ``control`` to the CLI's sub-commands."""
+    parser = sub.add_parser(
+        "control", help="the controller stack alone, stepped by each status over LCM")
+    add_program_arguments(parser)
+    parser.add_argument("--controller", default=None, metavar="CONTROLLER",
+                        help="a shipped name or package.module:Class (default: the "
+                             "scenario's)")
+    parser.add_argument("--parameters", metavar="FILE",
+                        help="the controller's parameters (a YAML, as gsp-drake tune writes)")
+    parser.add_argument("--wait", type=positive_float, default=None, metavar="S",
+                        help="wait up to S s for the station's first status (default 30)")
+    return finish(parser, run, **FLAGS)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Answers the station's statuses until it stops (its files written however it ends)."""
+    from gsp_drake.hardware.programs import control
+
+    control(args.scenario, out=args.out, controller=args.controller,
+            parameters=args.parameters, warn=warn(args), **program_options(args),
+            **given(wait=args.wait))
+    return 0

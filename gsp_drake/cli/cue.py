@@ -1,0 +1,43 @@
+"""``gsp-drake cue MOTION.csv --out DIR``: a vehicle's motion through the cueing filter and the
+closed loop, and what a driver perceives of it (``gsp_drake.cueing.cue``)."""
+
+import argparse
+import json
+
+from gsp_drake.cli.choices import controller_choices
+from gsp_drake.cli.common import Subparsers, finish
+from gsp_drake.cueing.names import DEFAULT_CONTROLLER, MANOEUVRES
+
+
+def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
+    """Adds ``cue MOTION.csv --out DIR [--controller C] [--cueing PARAMS.yaml] [--html]``."""
+    parser = sub.add_parser(
+        "cue", help="a vehicle's motion through the cueing filter and the closed loop, and "
+        "what a driver perceives of it")
+    parser.add_argument("motion", metavar="MOTION.csv",
+                        help="header t,fx,fy,fz,wx,wy,wz (s; m/s², fz = +9.81 at rest; rad/s; "
+                             f"head frame x forward, y left, z up), or a shipped manoeuvre: "
+                             f"{', '.join(MANOEUVRES)}")
+    parser.add_argument("--out", required=True, metavar="DIR")
+    parser.add_argument("--controller", default=DEFAULT_CONTROLLER, metavar="CONTROLLER",
+                        help=f"{controller_choices()} | package.module:Class (default: "
+                             f"{DEFAULT_CONTROLLER}, the paper's proposed controller)")
+    parser.add_argument("--cueing", metavar="PARAMS.yaml",
+                        help="CueingParameters fields over the defaults, e.g. "
+                             "'translational_scale: 0.2'")
+    parser.add_argument("--html", action="store_true",
+                        help="also write DIR/replay.html (the commanded pose as the ghost)")
+    return finish(parser, run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Runs the cue; prints the perceived errors, the summary table and the files written."""
+    from gsp_drake.cueing.report import cue, summary_table
+
+    result = cue(args.motion, out=args.out, controller=args.controller, cueing=args.cueing,
+                 html=args.html)
+    print(json.dumps({k: result.metrics[k] for k in ("status", "perceived", "events",
+                                                     "pose_tracking")}, indent=1))
+    print(summary_table(result.metrics))
+    print(f"wrote {', '.join(str(p) for p in result.written)}")
+    return 0
