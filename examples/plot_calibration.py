@@ -20,6 +20,7 @@ import numpy as np
 
 from gsp_drake import GspGeometry
 from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import plan as planning
 from gsp_drake.calibration import report as calibration_report
 
 out = Path(os.environ.get("GSP_DRAKE_EXAMPLES_OUT", "gallery_out")) / "calibration"
@@ -27,7 +28,7 @@ out.mkdir(parents=True, exist_ok=True)
 rng = np.random.default_rng(1)
 nominal = GspGeometry.default()
 truth = calibration.perturbed_geometry(nominal, rng)  # the platform as built
-plan = calibration.plan_poses(nominal, 30, rng)
+plan = planning.plan_poses(nominal, 30, rng)
 print(f"30 poses planned: observability index O1 {plan.observability_index:.3g}, "
       f"condition number {plan.condition_number:.3g}")
 noise = calibration.NoiseModel(position_std=1e-5, orientation_std=2e-5, reading_std=1e-6)

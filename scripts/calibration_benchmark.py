@@ -22,7 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from gsp_drake import GspGeometry
+from gsp_drake.calibration import files as calibration_files
 from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import plan as planning
 from gsp_drake.calibration import report
 from gsp_drake.cli import main as gsp_drake_main
 
@@ -50,7 +52,7 @@ def main(argv=None):
     nominal = GspGeometry.default()
     truth = calibration.perturbed_geometry(nominal, np.random.default_rng(1))
     start = time.perf_counter()
-    plan = calibration.plan_poses(nominal, 30, np.random.default_rng(0))
+    plan = planning.plan_poses(nominal, 30, np.random.default_rng(0))
     plan_s = time.perf_counter() - start
     noise = calibration.NoiseModel(
         10e-6, calibration.NoiseModel.default_orientation_std(10e-6, nominal), 1e-6)
@@ -76,7 +78,7 @@ def main(argv=None):
     _row("study: fit + held-out FK + workspace prediction", study_times)
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "meas.csv"
-        report.write_measurements(path, measured)
+        calibration_files.write_measurements(path, measured)
         argv = ["calibrate", str(path), "--out", folder, "--pose-std", "1e-5",
                 "--reading-std", "1e-6"]
         with contextlib.redirect_stdout(io.StringIO()):  # the command's summary lines

@@ -17,6 +17,7 @@ import numpy as np
 
 from gsp_drake import GspGeometry
 from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import plan as planning
 from gsp_drake.kinematics.rotations import quaternion_conjugate, quaternion_multiply
 from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation import build_closed_loop, load_scenario, simulate
@@ -43,7 +44,7 @@ def main():
     rng = np.random.default_rng(args.seed)
     nominal = GspGeometry.default()
     truth = calibration.perturbed_geometry(nominal, rng)
-    plan = calibration.plan_poses(nominal, 30, rng)
+    plan = planning.plan_poses(nominal, 30, rng)
     noise = calibration.NoiseModel(
         position_std=1e-5, orientation_std=calibration.NoiseModel.default_orientation_std(
             1e-5, nominal), reading_std=1e-6)

@@ -23,6 +23,7 @@ import numpy as np
 
 from gsp_drake import GspGeometry
 from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import plan as planning
 from gsp_drake.calibration import report
 
 TRACKER_STD = 10e-6
@@ -113,7 +114,7 @@ def check_3(nominal, truth, plan, noise, random_sets, draws=10):
                                              noise, draws)
     errors, indices, poses = [], [], []
     for k in range(random_sets):
-        P, Q = calibration.candidate_poses(nominal, POSES, np.random.default_rng(1000 + k))
+        P, Q = planning.candidate_poses(nominal, POSES, np.random.default_rng(1000 + k))
         error, pose = _parameter_error(nominal, truth, P, Q, noise, draws)
         errors.append(error)
         poses.append(pose)
@@ -138,7 +139,7 @@ def main(argv=None):
     start = time.perf_counter()
     nominal = GspGeometry.default()
     truth = calibration.perturbed_geometry(nominal, np.random.default_rng(1))
-    plan = calibration.plan_poses(nominal, POSES, np.random.default_rng(0))
+    plan = planning.plan_poses(nominal, POSES, np.random.default_rng(0))
     noise = calibration.NoiseModel(
         TRACKER_STD, calibration.NoiseModel.default_orientation_std(TRACKER_STD, nominal),
         READING_STD)

@@ -11,7 +11,9 @@ import pytest
 import yaml
 
 from gsp_drake import GspGeometry
+from gsp_drake.calibration import files as calibration_files
 from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import plan as planning
 from gsp_drake.calibration import report
 from gsp_drake.cli import build_parser, main
 from gsp_drake.errors import InputError
@@ -31,7 +33,7 @@ def truth(geometry):
 
 @pytest.fixture(scope="module")
 def plan(geometry):
-    return calibration.plan_poses(geometry, 30, np.random.default_rng(0))
+    return planning.plan_poses(geometry, 30, np.random.default_rng(0))
 
 
 @pytest.fixture(scope="module")
@@ -168,7 +170,7 @@ def test_check_3_planned_poses_beat_random_ones(geometry, truth, plan, noise):
     planned = parameter_error(plan.positions, plan.quaternions)
     theta = calibration.parameters_of(geometry)
     for seed in range(5):
-        P, Q = calibration.candidate_poses(geometry, 30, np.random.default_rng(10 + seed))
+        P, Q = planning.candidate_poses(geometry, 30, np.random.default_rng(10 + seed))
         random_o1 = calibration.identifiability(theta, P, Q).observability_index
         assert random_o1 < plan.observability_index
         assert parameter_error(P, Q) > planned
@@ -217,8 +219,8 @@ def test_command_plan_simulate_calibrate(tmp_path, geometry, truth):
                  ["calibrate", str(measured), "--out", str(out), "--pose-std", "1e-5",
                   "--reading-std", "1e-6"]):
         assert main(argv) == 0
-    assert poses.read_text().splitlines()[0] == ",".join(report.POSE_COLUMNS)
-    assert measured.read_text().splitlines()[0] == ",".join(report.MEASUREMENT_COLUMNS)
+    assert poses.read_text().splitlines()[0] == ",".join(calibration_files.POSE_COLUMNS)
+    assert measured.read_text().splitlines()[0] == ",".join(calibration_files.MEASUREMENT_COLUMNS)
     calibrated = GspGeometry.from_yaml(out / "calibrated.yaml")
     assert np.abs(calibrated.leg_reading_offsets - truth.leg_reading_offsets).max() < 1e-3
     assert np.abs(calibrated.base_points - geometry.base_points).max() > 1e-4
@@ -273,7 +275,7 @@ def test_bad_measurement_files_are_refused_by_name(tmp_path, geometry, truth, ca
     Q = rpy_quaternion(*angles.T)
     m = calibration.simulate_measurements(truth, P, Q)
     rows = np.column_stack([np.arange(count), m.positions, m.quaternions, m.readings])
-    header = list(report.MEASUREMENT_COLUMNS)
+    header = list(calibration_files.MEASUREMENT_COLUMNS)
     rows = rows.astype(object)
     if case == "missing":
         header, rows = header[:-1], rows[:, :-1]
@@ -297,7 +299,7 @@ def test_the_command_refuses_in_one_line_naming_the_flag(tmp_path, capsys):
     assert err.startswith("gsp-drake: error: cannot read the measurement file")
     assert len(err.splitlines()) == 1
     # The library names its parameter, the command line the flag that sets it.
-    one = _write(tmp_path / "one.csv", report.MEASUREMENT_COLUMNS,
+    one = _write(tmp_path / "one.csv", calibration_files.MEASUREMENT_COLUMNS,
                  [[0, 0, 0, 1.2, 1, 0, 0, 0, 1.3, 1.3, 1.3, 1.3, 1.3, 1.3]])
     with pytest.raises(InputError, match="^`orientation_std` alone leaves"):
         report.calibrate_measurements(one, out=tmp_path / "out", orientation_std=1e-4)
@@ -311,7 +313,7 @@ def test_the_command_refuses_in_one_line_naming_the_flag(tmp_path, capsys):
 
 def test_simulate_refuses_poses_beyond_the_stroke(tmp_path, geometry):
     poses = tmp_path / "poses.csv"
-    report.write_poses(poses, np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.6]]),
+    calibration_files.write_poses(poses, np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.6]]),
                        np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)))
     truth = tmp_path / "t.yaml"
     truth.write_text(yaml.safe_dump(geometry.to_dict()))

@@ -1,5 +1,5 @@
-"""Kinematic calibration: the 42-parameter model and its fit, the pose plan, the measurement
-files and the report (``gsp-drake calibrate``).
+"""Kinematic calibration: the 42-parameter model and its fit (``model``), the pose plan
+(``plan``), the measurement files (``files``) and the report (``gsp-drake calibrate``).
 
 The entry points (``calibrate_measurements``, ``write_pose_plan``,
 ``write_simulated_measurements``) are imported when first used (PEP 562), so that importing
@@ -17,6 +17,10 @@ _EXPORTS = {
     "SimulatedMeasurements": "gsp_drake.calibration.report",
     "Measurements": "gsp_drake.calibration.model",
     "NoiseModel": "gsp_drake.calibration.model",
+    "PosePlan": "gsp_drake.calibration.plan",
+    "plan_poses": "gsp_drake.calibration.plan",
+    "read_measurements": "gsp_drake.calibration.files",
+    "write_measurements": "gsp_drake.calibration.files",
 }
 __all__ = sorted(_EXPORTS)
 

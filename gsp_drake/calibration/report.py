@@ -3,21 +3,16 @@ mathematics), its pose planning and its measurement simulation: ``calibrate_meas
 ``write_pose_plan`` and ``write_simulated_measurements``, which ``gsp-drake calibrate``,
 ``calibrate plan`` and ``calibrate simulate`` call.
 
-Files: a measurement CSV has the header ``t,x,y,z,qw,qx,qy,qz,r1,...,r6`` (any column order; the
-platform pose p_BoPo_B in m and R_BP's quaternion, w first, as the instrument measured them;
-the six leg readings in m); a poses CSV (``plan``'s output, ``simulate``'s input) the first
-eight of them. ``DIR/calibrated.yaml`` is a geometry file (the nominal's fields, with the
-identified joint centres and ``leg_reading_offsets``), ``DIR/report.md`` the parameters with
-their change and standard deviation, the identifiability, the residuals before and after, the
-held-out validation and the predicted pose error over the workspace, ``DIR/calibration.png``
-its figures.
+The measurement and poses files are ``gsp_drake.calibration.files``'. It writes
+``DIR/calibrated.yaml``, a geometry file (the nominal's fields, with the identified joint
+centres and ``leg_reading_offsets``), ``DIR/report.md``, the parameters with their change and
+standard deviation, the identifiability, the residuals before and after, the held-out
+validation and the predicted pose error over the workspace, and ``DIR/calibration.png``, its
+figures.
 """
 
-import csv
 import dataclasses
-import io
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,17 +22,19 @@ from numpy.typing import ArrayLike
 
 from gsp_drake import files
 from gsp_drake.calibration import model as calibration
+from gsp_drake.calibration import plan as planning
+from gsp_drake.calibration.files import (
+    load_geometry,
+    read_measurements,
+    read_poses,
+    write_measurements,
+    write_poses,
+)
 from gsp_drake.errors import RunFailedError, refusing, shorten
 from gsp_drake.geometry import GspGeometry
-from gsp_drake.kinematics.poses import QUATERNION_NORM_TOLERANCE
 from gsp_drake.kinematics.workspace import Workspace, sample_poses
 
-POSE_COLUMNS = ("t", "x", "y", "z", "qw", "qx", "qy", "qz")
-READING_COLUMNS = tuple(f"r{i}" for i in range(1, 7))
-MEASUREMENT_COLUMNS = POSE_COLUMNS + READING_COLUMNS
-MAX_CSV_BYTES = 100 * 1024 ** 2
 # Bounds that keep a command to seconds and megabytes (a 30-pose calibration is the use).
-MAX_POSES = 20_000  # in a measurement or poses file: a 120 000 x 42 Jacobian, 40 MB
 MAX_PLAN_POSES = 500
 MAX_CANDIDATES = 20_000
 DEFAULT_HOLDOUT = 0.2
@@ -52,119 +49,6 @@ PREDICTION_POSES = 500
 MIN_FIT_POSES = calibration.MIN_POSES
 
 
-# ---------------------------------------------------------------------------- files
-
-
-def _read_csv(path: str | Path, what: str, required: Sequence[str],
-              allowed: Sequence[str]) -> dict[str, np.ndarray]:
-    """The rows of a CSV whose header holds every ``required`` column and only ``allowed``
-    ones, as a dict of float arrays; ValueError naming the file, row and column of anything
-    else (a missing column, a non-number, NaN or inf, a ragged row)."""
-    path = Path(path)
-    text = files.read_input_text(path, what, MAX_CSV_BYTES)
-    reader = csv.reader(io.StringIO(text))
-    try:
-        header = [name.strip() for name in next(reader)]
-    except StopIteration:
-        raise ValueError(f"{what} {path} is empty: it needs the header "
-                         f"{','.join(required)}") from None
-    except csv.Error as error:
-        raise ValueError(f"{what} {path}: malformed CSV ({error})") from None
-    problem = files.csv_header_problem(header, required=required, allowed=allowed)
-    if problem is not None:
-        name = problem.names[0]
-        raise ValueError(f"{what} {path}: " + {
-            "duplicated": f"column {name!r} appears more than once",
-            "missing": f"missing column {name!r} (the header must hold {','.join(required)})",
-            "unknown": f"unknown column {shorten(name, 40)!r} (the header holds "
-                       f"{','.join(required)})"}[problem.kind])
-    rows = []
-    try:
-        for line, row in enumerate(reader, start=2):
-            if not row or all(not cell.strip() for cell in row):
-                continue  # blank lines
-            if len(row) != len(header):
-                raise ValueError(f"{what} {path}, line {line}: {len(row)} values for the "
-                                 f"{len(header)} columns")
-            values = []
-            for name, cell in zip(header, row):
-                try:
-                    value = float(cell)
-                except ValueError:
-                    raise ValueError(f"{what} {path}, line {line}, column {name}: "
-                                     f"{shorten(cell.strip(), 40)!r} is not a number") from None
-                if not np.isfinite(value):
-                    raise ValueError(f"{what} {path}, line {line}, column {name} = "
-                                     f"{cell.strip()}: must be finite")
-                values.append(value)
-            rows.append(values)
-            if len(rows) > MAX_POSES:
-                raise ValueError(f"{what} {path}: more than {MAX_POSES} poses (rows), the "
-                                 "most a file may have")
-    except csv.Error as error:
-        raise ValueError(f"{what} {path}: malformed CSV ({error})") from None
-    if not rows:
-        raise ValueError(f"{what} {path} has a header but no data rows")
-    table = np.array(rows, float)
-    return {name: table[:, header.index(name)] for name in header}
-
-
-def _unit_quaternions(columns: dict[str, np.ndarray], what: str,
-                      path: str | Path) -> np.ndarray:
-    q = np.column_stack([columns[name] for name in ("qw", "qx", "qy", "qz")])
-    norm = np.linalg.norm(q, axis=1)
-    bad = np.flatnonzero(np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE)
-    if bad.size:
-        k = bad[0]
-        raise ValueError(f"{what} {path}, line {k + 2}: the quaternion (qw, qx, qy, qz) has "
-                         f"norm {norm[k]:.9g}, not 1 within {QUATERNION_NORM_TOLERANCE:g}")
-    return q / norm[:, None]
-
-
-def read_measurements(path: str | Path) -> calibration.Measurements:
-    """A measurement CSV (``MEASUREMENT_COLUMNS``); ValueError naming what is wrong."""
-    what = "measurement file"
-    columns = _read_csv(path, what, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS)
-    return calibration.Measurements(
-        positions=np.column_stack([columns[n] for n in "xyz"]),
-        quaternions=_unit_quaternions(columns, what, path),
-        readings=np.column_stack([columns[n] for n in READING_COLUMNS]),
-        times=columns["t"])
-
-
-def read_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(times, positions, quaternions) of a poses CSV (``POSE_COLUMNS``; reading columns, as
-    in a measurement file, are allowed and ignored)."""
-    what = "poses file"
-    columns = _read_csv(path, what, POSE_COLUMNS, MEASUREMENT_COLUMNS)
-    return (columns["t"], np.column_stack([columns[n] for n in "xyz"]),
-            _unit_quaternions(columns, what, path))
-
-
-def _csv_text(header: Sequence[str], rows: np.ndarray) -> str:
-    lines = [",".join(header)]
-    lines += [",".join(repr(float(v)) for v in row) for row in rows]
-    return "\n".join(lines) + "\n"
-
-
-def write_poses(path: str | Path, positions: np.ndarray, quaternions: np.ndarray,
-                times: ArrayLike | None = None) -> None:
-    """A poses CSV (``POSE_COLUMNS``; times default 0, 1, 2, ...)."""
-    times = np.arange(len(positions), dtype=float) if times is None else times
-    files.write_text(path, _csv_text(POSE_COLUMNS, np.column_stack([times, positions,
-                                                                     quaternions])))
-
-
-def write_measurements(path: str | Path, measurements: calibration.Measurements) -> None:
-    """A measurement CSV (``MEASUREMENT_COLUMNS``)."""
-    files.write_text(path, _csv_text(MEASUREMENT_COLUMNS, np.column_stack([
-        measurements.times, measurements.positions, measurements.quaternions,
-        measurements.readings])))
-
-
-def load_geometry(path: str | Path | None) -> GspGeometry:
-    """The geometry YAML ``path`` (None: Table 1)."""
-    return GspGeometry.from_yaml(path) if path else GspGeometry.default()
 
 
 # ---------------------------------------------------------------------------- checks
@@ -614,10 +498,10 @@ def summary_text(study: CalibrationStudy, out: str | Path) -> str:
 
 
 def write_pose_plan(out: str | Path, *, poses: int, geometry: str | Path | None = None,
-                    seed: int = 0, candidates: int = calibration.PLAN_CANDIDATES,
-                    translation: float = calibration.PLAN_TRANSLATION,
-                    rotation_deg: float = calibration.PLAN_ROTATION_DEG
-                    ) -> calibration.PosePlan:
+                    seed: int = 0, candidates: int = planning.PLAN_CANDIDATES,
+                    translation: float = planning.PLAN_TRANSLATION,
+                    rotation_deg: float = planning.PLAN_ROTATION_DEG
+                    ) -> planning.PosePlan:
     """``gsp-drake calibrate plan``: ``poses`` reachable poses of maximal observability, of
     ``candidates`` drawn (with ``seed``) within ± ``translation`` of home on each axis and
     ± ``rotation_deg`` in roll, pitch and yaw, written to the poses CSV ``out``. Everything is
@@ -638,13 +522,13 @@ def write_pose_plan(out: str | Path, *, poses: int, geometry: str | Path | None 
         _check_seed(seed)
         files.writable_folder(Path(out).parent, "`out`'s folder")
         try:
-            positions, quaternions = calibration.candidate_poses(
+            positions, quaternions = planning.candidate_poses(
                 nominal, candidates, np.random.default_rng(seed), translation=translation,
                 rotation_deg=rotation_deg)
         except ValueError as error:
             raise ValueError(f"`translation` {translation:g} / `rotation_deg` "
                              f"{rotation_deg:g}: {error}") from None
-    plan = calibration.choose_poses(nominal, poses, positions, quaternions)
+    plan = planning.choose_poses(nominal, poses, positions, quaternions)
     write_poses(out, plan.positions, plan.quaternions)
     return plan
 

@@ -72,7 +72,7 @@ class ControllerStoppedError(LinkLostError):
     """The controller's own code failed (``failure``, a ``ControllerFailure``): hold was
     sent."""
 
-    def __init__(self, failure: ControllerFailure):
+    def __init__(self, failure: ControllerFailure) -> None:
         super().__init__(f"{failure}: sent hold")
         self.failure = failure
 
@@ -100,7 +100,7 @@ class ControllerNode:
 
     def __init__(self, scenario: ScenarioConfig, controller: LegController, *, lcm: Bus,
                  controller_name: str = "", realtime: bool = True, key: bytes | None = None,
-                 controller_id: int | None = None):
+                 controller_id: int | None = None) -> None:
         self.scenario = scenario
         self.key = key
         self.controller_id = new_identity() if controller_id is None else int(controller_id)

@@ -214,7 +214,7 @@ class StationRun:
     ``session``: the station's session (default: a random one)."""
 
     def __init__(self, hardware: HardwareStation, context: Context | None = None, *,
-                 bus: Bus | None = None, session: int | None = None):
+                 bus: Bus | None = None, session: int | None = None) -> None:
         self.hardware = hardware
         scenario = hardware.scenario
         self.period = h = scenario.time_step

@@ -49,7 +49,7 @@ class FkEstimator(LeafSystem):
     """
 
     def __init__(self, geometry: GspGeometry, period: float, mode: str = "warm",
-                 initializer: str = "svr"):
+                 initializer: str = "svr") -> None:
         super().__init__()
         if mode not in FK_MODES:
             raise ValueError(f"FK estimator mode must be one of {FK_MODES}, got {mode!r}")
