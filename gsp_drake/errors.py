@@ -1,6 +1,7 @@
 """The errors gsp-drake raises on purpose, besides ``ValueError`` for bad input."""
 
 import contextlib
+import re
 from collections.abc import Iterator
 from typing import Any
 
@@ -81,6 +82,16 @@ class InputError(ValueError):
     ...) raise it for what they check before they start, so that a ``ValueError`` later in a
     run stays what it is, a bug. A parameter it names is quoted in backticks (`` `holdout` ``),
     which the command line shows as the flag that sets it (``--holdout``)."""
+
+
+_QUOTED = re.compile(r"`([A-Za-z_]\w*)`")
+
+
+def in_words(message: str) -> str:
+    """A message with each parameter it quotes in backticks said in words (`` `key_file` ``
+    -> "key file"): how a message written into an output file names a setting, since the file
+    is read apart from the call or command that wrote it."""
+    return _QUOTED.sub(lambda match: match.group(1).replace("_", " "), message)
 
 
 class RunFailedError(RuntimeError):

@@ -130,9 +130,10 @@ def save_figure(figure: Any, path: str | os.PathLike[str], **options: Any) -> No
         figure.savefig(temporary, format=Path(path).suffix.lstrip(".") or "png", **options)
 
 
-def writable_folder(path: str | os.PathLike[str], what: str = "--out") -> Path:
+def writable_folder(path: str | os.PathLike[str], what: str = "`out`") -> Path:
     """Creates ``path`` if needed and checks a file can be written there; ValueError naming
-    the folder and the reason otherwise (before any work starts)."""
+    the folder (as ``what``: the parameter that gave it, in backticks) and the reason
+    otherwise (before any work starts)."""
     path = Path(path)
     try:
         path.mkdir(parents=True, exist_ok=True)

@@ -49,7 +49,7 @@ def main():
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results/faults")
     args = parser.parse_args()
-    out = files.writable_folder(args.out)
+    out = files.writable_folder(args.out, "--out")
     scenario = load_scenario("complex_trajectory")
     results = {"noise": {}, "quantization": {}, "failed_leg": {}}
     traces = {}

@@ -207,7 +207,7 @@ def main():
     parser.add_argument("--out", default="results/studies")
     parser.add_argument("--workers", type=int, default=None)
     args = parser.parse_args()
-    out = files.writable_folder(args.out)
+    out = files.writable_folder(args.out, "--out")
     summary = {
         "robustness": robustness(_rows("robustness", out, args.workers), out),
         "step_rejection": step_rejection(_rows("claim_step_rejection", out, args.workers),

@@ -88,7 +88,7 @@ def _action(argv, dest):
 
 def _stated_defaults():
     """(command, option, the default its --help states, the library's default)."""
-    from gsp_drake.calibration import model, report
+    from gsp_drake.calibration import model, plan, report
     from gsp_drake.hardware import programs
     from gsp_drake.paper import fk_study, reproduction, workspace_report
     from gsp_drake.sweeps import spec, sweep
@@ -107,9 +107,9 @@ def _stated_defaults():
             (["calibrate", "fit"], "holdout", report.DEFAULT_HOLDOUT),
             (["calibrate", "fit"], "tolerance", model.RELATIVE_SINGULAR_TOLERANCE),
             (["calibrate", "fit"], "seed", 0),
-            (["calibrate", "plan"], "candidates", model.PLAN_CANDIDATES),
-            (["calibrate", "plan"], "translation", model.PLAN_TRANSLATION),
-            (["calibrate", "plan"], "rotation_deg", model.PLAN_ROTATION_DEG),
+            (["calibrate", "plan"], "candidates", plan.PLAN_CANDIDATES),
+            (["calibrate", "plan"], "translation", plan.PLAN_TRANSLATION),
+            (["calibrate", "plan"], "rotation_deg", plan.PLAN_ROTATION_DEG),
             (["calibrate", "simulate"], "seed", 0)]
 
 
@@ -202,3 +202,91 @@ def test_the_entry_points_load_lazily_and_refuse_naming_their_parameter(tmp_path
     with pytest.raises(InputError, match="no such file, nor a shipped manoeuvre"):
         gsp_drake.cueing.cue("no_such_manoeuvre", out=tmp_path)
     assert list(tmp_path.iterdir()) == [blocked]
+
+
+# A flag in a string of the library's code (not a docstring): `--out`, `--max-runs N`, ...
+_FLAG = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]*")
+
+
+def _flags_in_strings(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, flag) of each flag in a string constant or f-string part that is no docstring."""
+    docstrings = {id(body[0].value) for node in ast.walk(tree)
+                  if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef,
+                                       ast.AsyncFunctionDef))
+                  and (body := node.body) and isinstance(body[0], ast.Expr)
+                  and isinstance(body[0].value, ast.Constant)}
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) \
+                and id(node) not in docstrings:
+            found += [(node.lineno, flag) for flag in _FLAG.findall(node.value)]
+    return found
+
+
+def test_no_library_message_names_a_flag():
+    named = []
+    for path in PACKAGE.rglob("*.py"):
+        parts = path.relative_to(PACKAGE).parts
+        if parts[0] in ("cli", "lcmtypes"):
+            continue
+        tree = ast.parse(path.read_text(), filename=str(path))
+        named += [f"{path.relative_to(PACKAGE)}:{line}: {flag}"
+                  for line, flag in _flags_in_strings(tree)]
+    assert named == []
+
+
+def test_the_flag_scan_sees_a_flag():
+    # The scan above is not vacuous: a message's flag is found, a docstring's is not.
+    tree = ast.parse('def f(n):\n    """Reads --out."""\n    raise ValueError(f"{n}: use --new")\n')
+    assert _flags_in_strings(tree) == [(3, "--new")]
+
+
+def test_a_library_log_line_names_the_flag_on_the_command_line(capsys):
+    args = build_parser().parse_args(["sweep", "spec.yaml", "--out", "d"])
+    common.say(args)("note: `workers` 9 is more than the 2 cores here; `new` `other`")
+    assert capsys.readouterr().out == "note: --workers 9 is more than the 2 cores here; " \
+        "--new `other`\n"
+    args = build_parser().parse_args(["hardware-sim", "--scenario", "hover", "--out", "d"])
+    common.say(args, prefix="gsp-drake: ")("is `control` running (the same `key_file`)?")
+    assert capsys.readouterr().out == "gsp-drake: is gsp-drake control running (the same " \
+        "--key)?\n"
+
+
+def test_a_file_s_message_says_the_parameter_in_words():
+    from gsp_drake.errors import in_words
+
+    assert in_words("give both programs the same `duration` (with the same `key_file`?)") == \
+        "give both programs the same duration (with the same key file?)"
+
+
+def test_score_tune_and_sweep_are_one_call_each_refusing_before_any_work(tmp_path):
+    probe = ("import sys, gsp_drake.scoring, gsp_drake.sweeps\n"
+             "assert 'pydrake' not in sys.modules and 'numpy' not in sys.modules\n"
+             "from gsp_drake.scoring import score, tune\n"
+             "from gsp_drake.sweeps import sweep_study\n"
+             "assert callable(score) and callable(tune) and callable(sweep_study)\n"
+             "assert 'pydrake' in sys.modules\n")
+    subprocess.run([sys.executable, "-c", probe], check=True, timeout=120)
+    import gsp_drake.scoring
+    import gsp_drake.sweeps
+    from gsp_drake.errors import InputError, RunFailedError
+    from gsp_drake.sweeps.sweep import SchedulerError
+
+    out = tmp_path / "out"
+    with pytest.raises(InputError, match="^`controllers`: a controller is named twice$"):
+        gsp_drake.scoring.score(["pd", "pd"], out=out)
+    with pytest.raises(InputError, match="^`scheduler` 'nonsense': not a scheduler address"):
+        gsp_drake.scoring.score("pd", out=out, scheduler="nonsense")
+    objective = {"parameters": {"kp": {"low": 500.0, "high": 20000.0, "log": True}},
+                 "minimize": {"case2_error_m": 1.0}}
+    with pytest.raises(InputError, match="^`trials` must be a positive integer, got 0$"):
+        gsp_drake.scoring.tune("pd", objective, out, trials=0)
+    with pytest.raises(InputError, match="^`workers` must be a positive integer, got 0$"):
+        gsp_drake.scoring.tune("pd", objective, out, trials=1, workers=0)
+    with pytest.raises(InputError, match="^`scheduler` 'nonsense': not a scheduler address"):
+        gsp_drake.sweeps.sweep_study(spec="robustness", out=out, scheduler="nonsense")
+    with pytest.raises(InputError, match="runs .* are more than `max_runs` 10; raise it with "
+                                         "`max_runs` N"):
+        gsp_drake.sweeps.sweep_study(spec="robustness", out=out, max_runs=10)
+    assert not out.exists()  # nothing made before the refusal
+    assert issubclass(SchedulerError, RunFailedError)  # a lost scheduler: exit 1, one line

@@ -3,6 +3,7 @@ below it (imports inside functions included), and nothing imports in a circle.""
 
 import ast
 import graphlib
+import re
 from pathlib import Path
 
 import gsp_drake
@@ -97,3 +98,15 @@ def test_the_rule_catches_an_upward_import(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text("def f():\n    from gsp_drake.paper.cases import run_case\n")
     assert "gsp_drake.paper.cases" in _imports(bad)
+
+
+def test_the_concepts_page_draws_every_package():
+    """docs/concepts.md's layer diagram names each package and top module of the package, and
+    no folder that is not one (the page and this test state one rule)."""
+    page = (PACKAGE.parent / "docs" / "concepts.md").read_text()
+    diagram = page.split("## The layers", 1)[1].split("```", 2)[1]
+    for name in LAYERS:
+        path = "gsp_drake/" + name + ("/" if (PACKAGE / name).is_dir() else ".py")
+        assert path in diagram or re.search(rf"\b{name}\b", diagram), f"{name} is not on the page"
+    for folder in re.findall(r"gsp_drake/(\w+)/", diagram):
+        assert folder in LAYERS, f"the page draws gsp_drake/{folder}/, which is no layer"

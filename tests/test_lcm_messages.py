@@ -227,7 +227,7 @@ def test_bus_urls():
     assert check_lcm_url("udpm://239.255.76.67:7667?ttl=0") == ""
     assert check_lcm_url("udpm://239.255.76.67:7667") == ""  # LCM's default ttl is 0
     assert check_lcm_url("memq://") == ""
-    with pytest.raises(ValueError, match="--allow-network"):
+    with pytest.raises(ValueError, match="`allow_network`"):
         check_lcm_url("udpm://239.255.76.67:7667?ttl=1")
     assert "leave this host" in check_lcm_url("udpm://239.255.76.67:7667?ttl=1",
                                               allow_network=True)

@@ -175,13 +175,13 @@ def test_a_cpu_this_process_may_not_use_is_refused_by_its_option():
     mine = describe_cpus(allowed)
     with pytest.raises(ValueError) as refused:
         check_cpus(cpu=99, helper_cpu=min(allowed))
-    assert str(refused.value) == (f"--cpu 99: CPU 99 is not available here (this process may "
+    assert str(refused.value) == (f"`cpu` 99: CPU 99 is not available here (this process may "
                                   f"use {mine})")
-    with pytest.raises(ValueError, match=r"^--helper-cpu 99: CPU 99 is not available here"):
+    with pytest.raises(ValueError, match=r"^`helper_cpu` 99: CPU 99 is not available here"):
         check_cpus(cpu=min(allowed), helper_cpu=99)
     with pytest.raises(ValueError, match=r"^CPU -1 is not available here"):
         check_cpus(-1)
-    with pytest.raises(ValueError, match=r"^--cpu True: not a CPU number"):
+    with pytest.raises(ValueError, match=r"^`cpu` True: not a CPU number"):
         check_cpus(cpu=True)
 
 

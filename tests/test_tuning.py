@@ -237,7 +237,7 @@ def test_an_infeasible_constraint_writes_no_best_and_says_so(client, tmp_path):
     loose = _spec(tmp_path, {**data, "constraints": {"case2_error_m": {"max": 1.0}}},
                   "loose.yaml")
     with pytest.raises(ValueError, match="holds another tuning study: objective.constraints "
-                                         "differs.*--new"):
+                                         "differs.*`new`"):
         tuning.tune("pd", loose, out, trials=3, log=_quiet, client=client)
     assert len(_rows(out / "trials.csv")) == 2
     # ... unless --new, which keeps the old study aside.

@@ -6,9 +6,20 @@ library function with keyword arguments (``gsp_drake.paper.reproduce(out=...)``,
 what went wrong by type: ``InputError`` (a ValueError) for an input refused before any work,
 exit status 2; ``RunFailedError`` for a run that failed or diverged, exit 1; an interrupt
 names its signal, exit 130 / 143. ``main`` turns each into one line, a parameter the message
-quotes (`` `holdout` ``) named by the command's flag (``--holdout``). argparse lives here
-only, and nothing here imports Drake, numpy or matplotlib before a command runs (``--help``
-answers at once).
+quotes (`` `holdout` ``) named by the command's flag (``--holdout``) and a library function
+it points to (`` `control` ``) by the command that runs it (``common.PROGRAMS``); the
+library's progress and warning lines reach the terminal through ``common.say`` and
+``common.warn``, which name them likewise. No library message names a flag or a command: the
+command line is the only place that knows them.
+
+Messages written into output files follow one rule: a file holds the setting in words, not a
+flag (control.json's ``message`` says "give both programs the same duration", where the
+command's error line says ``--duration``; ``errors.in_words``), because the file is read apart
+from the command that wrote it and a notebook's call writes the same file. A file that records
+the command line itself (scorecard.md's) is given it by the command.
+
+argparse lives here only, and nothing here imports Drake, numpy or matplotlib before a
+command runs (``--help`` answers at once).
 """
 
 import argparse

@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator, Mapping
 from types import FrameType
 from typing import TYPE_CHECKING, Any, NoReturn, TypeVar
 
-from gsp_drake.errors import RunFailedError, refusing
+from gsp_drake.errors import RunFailedError
 
 Number = TypeVar("Number", int, float)
 Run = Callable[[argparse.Namespace], int]
@@ -95,12 +95,21 @@ def given(**options: Any) -> dict[str, Any]:
     return {name: value for name, value in options.items() if value is not None}
 
 
+# The library's functions its messages point to (`` `control` ``), shown as the command that
+# runs them: the programs' guidance ("is `control` running on that bus?") names a command
+# only here.
+PROGRAMS = {"control": "gsp-drake control", "hardware_sim": "gsp-drake hardware-sim",
+            "simulate_over_lcm": "gsp-drake simulate --over-lcm",
+            "write_key": "gsp-drake lcm-key FILE"}
+
+
 def finish(parser: argparse.ArgumentParser, run: Run, **flags: str) -> argparse.ArgumentParser:
-    """Sets the command's ``run`` and ``flags`` (each option's destination -> its flag, with
-    ``flags`` for library parameters named otherwise: ``key_file="--key"``)."""
+    """Sets the command's ``run`` and ``flags``: what each name the library quotes is called
+    here (each option's destination -> its flag, ``PROGRAMS``, and ``flags`` for library
+    parameters named otherwise: ``key_file="--key"``)."""
     named = {action.dest: max(action.option_strings, key=len) for action in parser._actions
              if action.option_strings and action.dest != "help"}
-    parser.set_defaults(run=run, flags={**named, **flags})
+    parser.set_defaults(run=run, flags={**PROGRAMS, **named, **flags})
     return parser
 
 
@@ -116,10 +125,20 @@ def as_flags(message: str, flags: Mapping[str, str]) -> str:
 def warn(args: argparse.Namespace) -> Callable[[str], None]:
     """The library's ``warn`` for this command: ``gsp-drake: LINE`` on stderr, flags named."""
 
-    def say(line: str) -> None:
+    def line_err(line: str) -> None:
         print(f"gsp-drake: {as_flags(line, args.flags)}", file=sys.stderr, flush=True)
 
-    return say
+    return line_err
+
+
+def say(args: argparse.Namespace, *, prefix: str = "") -> Callable[[str], None]:
+    """The library's ``log`` (or ``say``) for this command: ``PREFIX LINE`` on stdout, flags
+    named (a sweep's ``note: --workers 9 is more than ...``)."""
+
+    def line_out(line: str) -> None:
+        print(f"{prefix}{as_flags(line, args.flags)}", flush=True)
+
+    return line_out
 
 
 def add_key_arguments(parser: argparse.ArgumentParser) -> None:
@@ -146,17 +165,14 @@ def add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
 
 @contextlib.contextmanager
 def cluster_run() -> Iterator[None]:
-    """Runs on the sweep engine: refusals (a folder of another study, in use) in one line,
-    exit 2; an unreachable scheduler or a full disk in one line, exit 1 (Ctrl-C / SIGTERM:
-    ``main`` says what completed, exit 130 / 143)."""
+    """Runs on the sweep engine: a full disk in one line that says how to resume, exit 1 (the
+    library's refusals are ``InputError``, exit 2, and an unreachable scheduler is a
+    ``RunFailedError``, exit 1; Ctrl-C / SIGTERM: ``main`` says what completed, exit 130 /
+    143)."""
     from gsp_drake import files
-    from gsp_drake.sweeps.sweep import SchedulerError
 
     try:
-        with refusing():
-            yield
-    except SchedulerError as error:
-        raise RunFailedError(str(error)) from None
+        yield
     except files.DiskFullError as error:
         raise RunFailedError(f"cannot write {error.filename}: {error.strerror}; nothing partial "
                              f"is kept (results.csv holds whole rows only): free space and "

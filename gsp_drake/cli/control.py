@@ -3,7 +3,7 @@
 
 import argparse
 
-from gsp_drake.cli.common import Subparsers, finish, given, positive_float, warn
+from gsp_drake.cli.common import Subparsers, finish, given, positive_float, say, warn
 from gsp_drake.cli.program_options import FLAGS, add_program_arguments, program_options
 
 
@@ -27,6 +27,7 @@ def run(args: argparse.Namespace) -> int:
     from gsp_drake.hardware.programs import control
 
     control(args.scenario, out=args.out, controller=args.controller,
-            parameters=args.parameters, warn=warn(args), **program_options(args),
+            parameters=args.parameters, warn=warn(args), say=say(args, prefix="gsp-drake: "),
+            **program_options(args),
             **given(wait=args.wait))
     return 0

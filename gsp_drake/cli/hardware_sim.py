@@ -3,7 +3,7 @@
 
 import argparse
 
-from gsp_drake.cli.common import Subparsers, finish, given, non_negative_float, warn
+from gsp_drake.cli.common import Subparsers, finish, given, non_negative_float, say, warn
 from gsp_drake.cli.program_options import FLAGS, add_program_arguments, program_options
 
 
@@ -24,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
     """Runs the station until it stops (its files written however it ends)."""
     from gsp_drake.hardware.programs import hardware_sim
 
-    hardware_sim(args.scenario, out=args.out, warn=warn(args), **program_options(args),
+    hardware_sim(args.scenario, out=args.out, warn=warn(args),
+                 say=say(args, prefix="gsp-drake: "), **program_options(args),
                  **given(wait=args.wait_for_controller))
     return 0

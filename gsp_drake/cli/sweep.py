@@ -1,5 +1,5 @@
 """``gsp-drake sweep SPEC --out DIR``: a parameter sweep or Monte Carlo study on Dask
-(``gsp_drake.sweeps.sweep.sweep_study``)."""
+(``gsp_drake.sweeps.sweep_study``)."""
 
 import argparse
 
@@ -10,8 +10,8 @@ from gsp_drake.cli.common import (
     finish,
     given,
     positive_int,
+    say,
 )
-from gsp_drake.errors import refusing
 
 
 def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
@@ -31,18 +31,13 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Runs (or resumes) the study and says how many runs ended how."""
-    from gsp_drake import files
-    from gsp_drake.sweeps import sweep
+    from gsp_drake.sweeps import sweep_study
 
-    with refusing():
-        spec = sweep.load_sweep(args.spec, **given(max_runs=args.max_runs))  # checked once
-        if args.scheduler is not None:
-            sweep.check_address(args.scheduler)
-        files.writable_folder(args.out)
-    with cluster_run():  # the folder's lock and study are checked before any run
-        result = sweep.sweep_study(spec, args.out, workers=args.workers,
-                                   scheduler=args.scheduler, new=args.new,
-                                   **given(scheduler_timeout=args.scheduler_timeout))
+    with cluster_run():  # the spec, the options and the folder are checked before any run
+        result = sweep_study(spec=args.spec, out=args.out, workers=args.workers,
+                             scheduler=args.scheduler, new=args.new, log=say(args),
+                             **given(max_runs=args.max_runs,
+                                     scheduler_timeout=args.scheduler_timeout))
     counts = result.counts
     print(f"wrote {result.results} ({sum(counts.values())} of {result.total} runs: "
           f"{counts['ok']} ok, {counts['diverged']} diverged, {counts['failed']} failed; "

@@ -1,13 +1,9 @@
 """``gsp-drake tune``: a controller's parameters tuned on the battery with Optuna, its trials
-on Dask (``gsp_drake.scoring.study.check_inputs``, ``opened`` and
-``gsp_drake.scoring.tuning.run_study``: what ``gsp_drake.scoring.tuning.tune`` does, with the
-refusals told from the run's failures)."""
+on Dask (``gsp_drake.scoring.tune``)."""
 
 import argparse
-import contextlib
 
-from gsp_drake.cli.common import Subparsers, add_cluster_arguments, finish, given, positive_int
-from gsp_drake.errors import RunFailedError, refusing
+from gsp_drake.cli.common import Subparsers, add_cluster_arguments, finish, given, positive_int, say
 
 
 def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
@@ -33,22 +29,11 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Every input checked first (one line, exit 2), then the trials; a lost scheduler is
     one line, exit 1 (an interruption: ``main`` says what completed, exit 130 / 143)."""
+    from gsp_drake.scoring import tune
     from gsp_drake.scoring.outputs import summary_text
-    from gsp_drake.scoring.study import check_inputs, opened
-    from gsp_drake.scoring.tuning import run_study
-    from gsp_drake.sweeps.sweep import SchedulerError
 
-    with refusing():
-        plan = check_inputs(controller=args.controller, objective=args.objective,
-                            trials=args.trials, out=args.out, workers=args.workers,
-                            scheduler=args.scheduler, new=args.new,
-                            **given(scheduler_timeout=args.scheduler_timeout))
-    try:
-        with contextlib.ExitStack() as stack:
-            with refusing():  # the folder's lock and study, before any trial
-                study = stack.enter_context(opened(plan))
-            result = run_study(study, plan)
-    except SchedulerError as error:
-        raise RunFailedError(str(error)) from None
+    result = tune(controller=args.controller, objective=args.objective, out=args.out,
+                  trials=args.trials, workers=args.workers, scheduler=args.scheduler,
+                  new=args.new, log=say(args), **given(scheduler_timeout=args.scheduler_timeout))
     print(summary_text(result))
     return 0

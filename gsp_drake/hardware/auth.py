@@ -49,19 +49,19 @@ def read_key(path: str | os.PathLike) -> bytes:
     try:
         info = path.stat()
     except OSError as error:
-        raise KeyFileError(f"--key {path}: {error.strerror or error}") from None
+        raise KeyFileError(f"`key_file` {path}: {error.strerror or error}") from None
     if not stat.S_ISREG(info.st_mode):
-        raise KeyFileError(f"--key {path}: not a regular file")
+        raise KeyFileError(f"`key_file` {path}: not a regular file")
     if info.st_mode & 0o077:
-        raise KeyFileError(f"--key {path}: mode {stat.S_IMODE(info.st_mode):04o} lets group or "
-                           f"others read it: chmod 600 {path}")
+        raise KeyFileError(f"`key_file` {path}: mode {stat.S_IMODE(info.st_mode):04o} lets "
+                           f"group or others read it: chmod 600 {path}")
     try:
         text = path.read_text(encoding="ascii").strip()
     except (OSError, UnicodeDecodeError) as error:
-        raise KeyFileError(f"--key {path}: cannot be read as text ({error})") from None
+        raise KeyFileError(f"`key_file` {path}: cannot be read as text ({error})") from None
     if len(text) != 2 * KEY_BYTES or any(c not in "0123456789abcdefABCDEF" for c in text):
-        raise KeyFileError(f"--key {path}: must hold {2 * KEY_BYTES} hexadecimal characters "
-                           f"(gsp-drake lcm-key FILE writes one), got {len(text)} characters")
+        raise KeyFileError(f"`key_file` {path}: must hold {2 * KEY_BYTES} hexadecimal characters "
+                           f"(`write_key` writes one), got {len(text)} characters")
     return bytes.fromhex(text)
 
 

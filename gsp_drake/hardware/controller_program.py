@@ -199,7 +199,7 @@ class ControllerNode:
         if k >= len(self.record.time) - 1:
             raise LinkLostError(f"a status at t = {k * self.period:.3f} s, past the scenario's "
                                 f"{self.scenario.duration:g} s (give both programs the same "
-                                "--duration)")
+                                "`duration`)")
         faulty = self._late_or_missing(k, received)
         t = k * self.period  # the station's periodic time, exactly as Drake computes it
         forces = self._step(t, status)

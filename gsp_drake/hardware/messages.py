@@ -228,7 +228,7 @@ def check_lcm_url(url: str, *, allow_network: bool = False) -> str:
         if not allow_network:
             raise ValueError(f"lcm_url = {url!r}: ttl={ttl} sends the platform's messages off "
                              "this host (anyone on the network can read them): give "
-                             "--allow-network to mean it")
+                             "`allow_network` to mean it")
         return (f"warning: ttl={ttl}: status and commands leave this host; anyone on the "
-                "network can read them (and, without --key, command the platform)")
+                "network can read them (and, without `key_file`, command the platform)")
     return ""

@@ -135,23 +135,23 @@ def multicast_route(group: str, table: str = ROUTE_TABLE) -> str | None:
 def check_cpus(*cpus: int | None, **options: int | None) -> None:
     """Whether each CPU given is one this process may run on (``os.sched_getaffinity``).
 
-    ``check_cpus(cpu=args.cpu, helper_cpu=args.helper_cpu)`` names each refusal by its
-    option (``--cpu``, ``--helper-cpu``); a CPU given by position is named as itself. None
-    (an option not given) is skipped.
+    ``check_cpus(cpu=settings.cpu, helper_cpu=settings.helper_cpu)`` names each refusal by its
+    parameter in backticks (`` `cpu` ``, `` `helper_cpu` ``: the command line shows the flag);
+    a CPU given by position is named as itself. None (an option not given) is skipped.
 
     Args:
         *cpus: CPU numbers, or None.
-        **options: option name (``helper_cpu`` for ``--helper-cpu``) -> CPU number, or None.
+        **options: parameter name (``helper_cpu``) -> CPU number, or None.
 
     Raises:
-        ValueError: e.g. "--cpu 99: CPU 99 is not available here (this process may use CPUs
-            0-1)", or "--cpu True: not a CPU number".
+        ValueError: e.g. "`cpu` 99: CPU 99 is not available here (this process may use CPUs
+            0-1)", or "`cpu` True: not a CPU number".
     """
     allowed = _allowed_cpus()
     for name, cpu in [*((None, cpu) for cpu in cpus), *options.items()]:
         if cpu is None:
             continue
-        label = f"--{name.replace('_', '-')} {cpu}: " if name else ""
+        label = f"`{name}` {cpu}: " if name else ""
         if isinstance(cpu, bool) or not isinstance(cpu, int):
             raise ValueError(f"{label or f'CPU {cpu!r}: '}not a CPU number (an integer "
                              f"such as {min(allowed)})")

@@ -4,11 +4,13 @@ controller over LCM in lockstep: ``gsp-drake simulate``), ``hardware_sim`` (the 
 behind LCM, paced at real time: ``gsp-drake hardware-sim``) and ``control`` (the controller
 stack alone, stepped by each status: ``gsp-drake control``), with what each writes.
 
-Each checks everything first (``InputError``, one line, before any work), prints its progress
-(``gsp-drake: station: ...``), passes its warning lines to ``warn`` and ends in
-``RunFailedError`` (``LinkError``) for a run that failed or diverged, after writing its files.
-A parameter a message names is quoted in backticks (`` `key_file` ``); the command line
-names it by its flag.
+Each checks everything first (``InputError``, one line, before any work), gives its progress
+lines to ``say`` (``gsp-drake: station: ...`` on stdout by default), its warning lines to
+``warn`` and ends in ``RunFailedError`` (``LinkError``) for a run that failed or diverged,
+after writing its files. A parameter a line names is quoted in backticks (`` `key_file` ``),
+and so is a function of the library it points to (`` `control` ``); the command line names
+them by their flag and command. A message written into a file (control.json's ``message``)
+says the parameter in words (``errors.in_words``).
 """
 
 import dataclasses
@@ -27,7 +29,7 @@ from pydrake.geometry import Meshcat
 from gsp_drake import files
 from gsp_drake.control.base import LegController
 from gsp_drake.control.registry import make_controller, read_parameters_file
-from gsp_drake.errors import RunFailedError, refusing
+from gsp_drake.errors import RunFailedError, in_words, refusing
 from gsp_drake.hardware import preflight
 from gsp_drake.hardware.auth import read_key
 from gsp_drake.hardware.bus import Bus
@@ -62,6 +64,11 @@ def stderr_warning(line: str) -> None:
     print(f"gsp-drake: {line}", file=sys.stderr, flush=True)
 
 
+def stdout_progress(line: str) -> None:
+    """The default ``say``: ``gsp-drake: LINE`` on stdout."""
+    print(f"gsp-drake: {line}", flush=True)
+
+
 def link_key(url: str, key_file: str | None = None, *,
              insecure: bool = False) -> tuple[bytes | None, str]:
     """The key for ``url`` and a warning line ("" for none): over udpm:// a key is needed
@@ -75,7 +82,7 @@ def link_key(url: str, key_file: str | None = None, *,
         return None, ""
     if not insecure:
         raise ValueError(f"lcm_url = {url!r}: the bus is open to every process on this host: "
-                         "give `key_file` FILE (gsp-drake lcm-key FILE writes one; give both "
+                         "give `key_file` FILE (`write_key` writes one; give both "
                          "programs the same) or `insecure`")
     return None, (f"warning: `insecure`: the messages on {url} are not authenticated; any "
                   "process on this host can read them and command the platform")
@@ -127,7 +134,7 @@ def prepare(scenario: str | ScenarioConfig, *, out: str | Path, overlay: str | N
     if config.lcm_url.startswith("memq"):
         raise ValueError(f"lcm_url = {config.lcm_url!r}: memq:// is a bus inside one "
                          "process; the two programs need udpm:// (or run both in one "
-                         "process: gsp-drake simulate --over-lcm)")
+                         "process: `simulate_over_lcm`)")
     key, warning = link_key(config.lcm_url, key_file, insecure=insecure)
     warnings.append(warning)
     settings = settings if settings is not None else RealtimeSettings()
@@ -158,11 +165,11 @@ def hardware_sim(scenario: str | ScenarioConfig, *, out: str | Path,
                  lcm_url: str | None = None, allow_network: bool = False,
                  key_file: str | None = None, insecure: bool = False,
                  settings: RealtimeSettings | None = None, wait: float = DEFAULT_WAIT_S,
-                 warn: Warn = stderr_warning) -> dict:
+                 warn: Warn = stderr_warning, say: Warn = stdout_progress) -> dict:
     """``gsp-drake hardware-sim``: everything checked first (``prepare``, whose keywords these
     are; ``InputError``), the warnings given to ``warn``, then ``run_hardware_sim`` (``wait``:
-    s for a controller to answer status 0; 0: start at once, holding until commands come);
-    returns station.json's metrics."""
+    s for a controller to answer status 0; 0: start at once, holding until commands come;
+    ``say``: where its progress lines go); returns station.json's metrics."""
     with refusing():
         if not (math.isfinite(wait) and wait >= 0):
             raise ValueError(f"`wait` must be a number >= 0, got {wait!r}")
@@ -172,7 +179,7 @@ def hardware_sim(scenario: str | ScenarioConfig, *, out: str | Path,
     for line in ready.warnings:
         warn(line)
     return run_hardware_sim(ready.scenario, out=ready.out, wait=wait, settings=ready.settings,
-                            key=ready.key)
+                            key=ready.key, say=say)
 
 
 def control(scenario: str | ScenarioConfig, *, out: str | Path, controller: str | None = None,
@@ -180,11 +187,11 @@ def control(scenario: str | ScenarioConfig, *, out: str | Path, controller: str 
             duration: float | None = None, lcm_url: str | None = None,
             allow_network: bool = False, key_file: str | None = None, insecure: bool = False,
             settings: RealtimeSettings | None = None, wait: float = DEFAULT_WAIT_S,
-            warn: Warn = stderr_warning) -> dict:
+            warn: Warn = stderr_warning, say: Warn = stdout_progress) -> dict:
     """``gsp-drake control``: everything checked first (``prepare``, whose keywords these
     are, and ``controller_from``; ``InputError``), the warnings given to ``warn``, then
-    ``run_control`` (``wait``: s for the station's first status); returns control.json's
-    metrics."""
+    ``run_control`` (``wait``: s for the station's first status; ``say``: where its progress
+    lines go); returns control.json's metrics."""
     with refusing():
         if not wait > 0:
             raise ValueError(f"`wait` must be positive, got {wait!r}")
@@ -196,7 +203,7 @@ def control(scenario: str | ScenarioConfig, *, out: str | Path, controller: str 
     for line in ready.warnings:
         warn(line)
     return run_control(ready.scenario, leg_controller, name, out=ready.out, wait=wait,
-                       settings=ready.settings, key=ready.key)
+                       settings=ready.settings, key=ready.key, say=say)
 
 
 @dataclasses.dataclass
@@ -270,8 +277,8 @@ def _check_simulation(scenario: str | ScenarioConfig, *, out: str | Path,
     folder = files.writable_folder(out, "`out`")
     if over_lcm and (meshcat or realtime):
         raise ValueError("`over_lcm` steps the station and the controller in lockstep: "
-                         "`meshcat` and `realtime` do not apply (gsp-drake hardware-sim "
-                         "and control run at real time)")
+                         "`meshcat` and `realtime` do not apply (`hardware_sim` and "
+                         "`control` run at real time)")
     url, key, warnings = "memq://", None, []
     if over_lcm:
         url = lcm_url or "memq://"
@@ -329,31 +336,28 @@ def file_stem(reference: str) -> str:
     return "".join(c if c.isalnum() or c in "._-" else "-" for c in reference)
 
 
-def _say(text: str) -> None:
-    print(f"gsp-drake: {text}", flush=True)
-
-
 def _signal_name(stop: KeyboardInterrupt) -> str:
     """"SIGTERM" for the CLI's ``Terminated``, else "SIGINT"."""
     return "SIGTERM" if "SIGTERM" in getattr(stop, "signal_name", "") else "SIGINT"
 
 
 def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
-                     settings: RealtimeSettings, key: bytes | None = None) -> dict:
+                     settings: RealtimeSettings, key: bytes | None = None,
+                     say: Warn = stdout_progress) -> dict:
     """The station program: waits for a controller, runs paced at real time, writes
     ``station.json`` (``simulate``'s metrics, its ``status`` in words), ``station.npz``,
     ``station.png`` and ``timing.json`` in ``out``; returns the metrics. Ctrl-C / SIGTERM end
     the run early, the files written all the same ("interrupted at t = ..."; then
     re-raised); a run that diverged, or held for want of a valid command, ends in
-    ``LinkError`` after its files are written."""
+    ``LinkError`` after its files are written. ``say``: where its progress lines go."""
     out = Path(out)
     hardware = build_hardware_station(scenario, realtime=True, key=key)
     run = StationRun(hardware, bus=Bus(scenario.lcm_url))
-    on_step = _watch(run)
-    _say(f"station: {scenario.name} on {scenario.lcm_url} ("
-         f"{'authenticated' if key is not None else 'NOT authenticated'}): publishing status "
-         f"0, waiting up to {wait:g} s for a controller (gsp-drake control --scenario ... on "
-         "the same bus)")
+    on_step = _watch(run, say)
+    say(f"station: {scenario.name} on {scenario.lcm_url} ("
+        f"{'authenticated' if key is not None else 'NOT authenticated'}): publishing status "
+        f"0, waiting up to {wait:g} s for a controller (`control` with the same scenario on "
+        "the same bus)")
     interrupted = None
     applied: dict = {}
     try:
@@ -361,10 +365,10 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
             answered = run.start(wait=wait) if wait > 0 else run.start()
             if not answered and wait > 0:
                 raise LinkError(f"no controller answered status 0 within {wait:g} s on "
-                                f"{scenario.lcm_url}: is gsp-drake control running on that "
+                                f"{scenario.lcm_url}: is `control` running on that "
                                 "bus (with the same `key_file`)?")
-            _say(f"station: running {scenario.duration:g} s at real time "
-                 f"(settings {json.dumps(applied)})")
+            say(f"station: running {scenario.duration:g} s at real time "
+                f"(settings {json.dumps(applied)})")
             run.run_realtime(scenario.duration, wait=settings.wait or "yield",
                              on_step=on_step)
     except KeyboardInterrupt as stop:
@@ -373,7 +377,7 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
     result, timing = run.finish()
     timing.notes.update(_switch_notes(applied))
     metrics = write_station_outputs(result, timing, out, "station", status=run.outcome())
-    _say_station_summary(result, timing, metrics, out)
+    _say_station_summary(result, timing, metrics, out, say)
     if interrupted is not None:
         raise interrupted
     if result.status != "ok":
@@ -385,21 +389,22 @@ def run_hardware_sim(scenario: ScenarioConfig, *, out: Path, wait: float,
     return metrics
 
 
-def _say_station_summary(result: Run, timing: Timing, metrics: dict, out: Path) -> None:
+def _say_station_summary(result: Run, timing: Timing, metrics: dict, out: Path,
+                         say: Warn) -> None:
     """The station's last line: how it ended, its cycles, refusals and files."""
     others = timing.notes["other_controllers"]
     refused = timing.notes["refused_total"] + timing.notes["dropped_over_rate"]
-    _say(f"station: {metrics['status']} at t = {result.signals['time'][-1]:.3f} s "
-         f"({timing.notes['stop_reason']}); {timing.cycles} cycles with a command, "
-         f"{timing.on_time_share:.2%} answered in time, {timing.missed} held for want of a "
-         f"fresh one; {refused} messages refused"
-         f"{'; refused other controllers ' + ', '.join(others) if others else ''}; wrote "
-         f"{out / 'station.json'}, station.npz, station.png, timing.json")
+    say(f"station: {metrics['status']} at t = {result.signals['time'][-1]:.3f} s "
+        f"({timing.notes['stop_reason']}); {timing.cycles} cycles with a command, "
+        f"{timing.on_time_share:.2%} answered in time, {timing.missed} held for want of a "
+        f"fresh one; {refused} messages refused"
+        f"{'; refused other controllers ' + ', '.join(others) if others else ''}; wrote "
+        f"{out / 'station.json'}, station.npz, station.png, timing.json")
 
 
-def _watch(run: StationRun) -> Callable[[StationRun], bool]:
-    """An ``on_step`` that says when the station starts and stops holding (and why), when
-    another controller is refused, and when a protective stop trips."""
+def _watch(run: StationRun, say: Warn) -> Callable[[StationRun], bool]:
+    """An ``on_step`` that says (``say``) when the station starts and stops holding (and why),
+    when another controller is refused, and when a protective stop trips."""
     decision = run.gate.decision
     holding_at, protective_at, bits_at = (LINK_STATUS.index(name) for name in (
         "holding", "protective_stop", "fault_bits"))
@@ -412,26 +417,26 @@ def _watch(run: StationRun) -> Callable[[StationRun], bool]:
         bits = int(decision[bits_at])
         if decision[protective_at] and not state["protective"]:
             state["protective"] = True
-            _say(f"station: t = {run.time:.3f} s: PROTECTIVE STOP (a leg beyond "
-                 "velocity_limit or within stroke_margin of an end): the drives hold until "
-                 "the controller re-arms them (hold, then run)")
+            say(f"station: t = {run.time:.3f} s: PROTECTIVE STOP (a leg beyond "
+                "velocity_limit or within stroke_margin of an end): the drives hold until "
+                "the controller re-arms them (hold, then run)")
         elif not decision[protective_at] and state["protective"]:
             state["protective"] = False
-            _say(f"station: t = {run.time:.3f} s: re-armed")
+            say(f"station: t = {run.time:.3f} s: re-armed")
         if holding and not state["hold"] and not bits & no_command:
             state["hold"] = True
             why = "no fresh command (older than command_expire)" if bits & \
                 lcmt_gsp_status.FAULT_COMMAND_EXPIRED else "a hold command" if bits & \
                 lcmt_gsp_status.FAULT_HOLD_COMMANDED else "a protective stop"
-            _say(f"station: t = {run.time:.3f} s: {why}: the drives hold the platform")
+            say(f"station: t = {run.time:.3f} s: {why}: the drives hold the platform")
         elif not holding and state["hold"]:
             state["hold"] = False
-            _say(f"station: t = {run.time:.3f} s: fresh commands again: running")
+            say(f"station: t = {run.time:.3f} s: fresh commands again: running")
         others = reader.counts["refused_other_controller"]
         if others and not state["other"]:
             state["other"] = others
-            _say(f"station: t = {run.time:.3f} s: refusing another controller's commands "
-                 "(the session is owned)")
+            say(f"station: t = {run.time:.3f} s: refusing another controller's commands "
+                "(the session is owned)")
         return True
 
     return on_step
@@ -457,17 +462,18 @@ def write_station_outputs(result: Run, timing: Timing, out: Path, stem: str, *,
 
 def run_control(scenario: ScenarioConfig, controller: LegController, name: str, *,
                 out: Path, wait: float, settings: RealtimeSettings,
-                key: bytes | None = None) -> dict:
+                key: bytes | None = None, say: Warn = stdout_progress) -> dict:
     """The controller program: answers statuses until the station stops (exit 0) or the link
     breaks (``LinkError``, after sending ``hold``); writes ``control.json`` (tracking as the
     controller saw it, its counts), ``control.npz`` and ``timing.json`` in ``out``. Ctrl-C /
-    SIGTERM: sends ``hold``, writes its files, re-raised (exit 130 / 143)."""
+    SIGTERM: sends ``hold``, writes its files, re-raised (exit 130 / 143). ``say``: where its
+    progress lines go."""
     out = Path(out)
     bus = Bus(scenario.lcm_url)
     node = ControllerNode(scenario, controller, lcm=bus, controller_name=name, key=key)
-    _say(f"control: {name} on {scenario.lcm_url} ("
-         f"{'authenticated' if key is not None else 'NOT authenticated'}), waiting up to "
-         f"{wait:g} s for the station")
+    say(f"control: {name} on {scenario.lcm_url} ("
+        f"{'authenticated' if key is not None else 'NOT authenticated'}), waiting up to "
+        f"{wait:g} s for the station")
     failure: LinkLostError | None = None
     interrupted: KeyboardInterrupt | None = None
     applied: dict = {}
@@ -475,7 +481,7 @@ def run_control(scenario: ScenarioConfig, controller: LegController, name: str, 
     try:
         with realtime_settings(settings) as applied:
             _answer_statuses(node, scenario, settings, wait=wait, started=started,
-                             applied=applied)
+                             applied=applied, say=say)
     except LinkLostError as error:
         failure = error
     except KeyboardInterrupt as stop:
@@ -487,11 +493,11 @@ def run_control(scenario: ScenarioConfig, controller: LegController, name: str, 
     if failure is not None:
         metrics["status"] = "controller failed" if isinstance(
             failure, ControllerStoppedError) else "link lost"
-        metrics["message"] = str(failure)
+        metrics["message"] = in_words(str(failure))
     elif interrupted is not None:
         metrics["status"] = (f"interrupted at status {node.last_sequence} "
                              f"({_signal_name(interrupted)}): sent hold")
-    _write_control_outputs(node, timing, metrics, out)
+    _write_control_outputs(node, timing, metrics, out, say)
     if interrupted is not None:
         raise interrupted
     if failure is not None:
@@ -501,7 +507,7 @@ def run_control(scenario: ScenarioConfig, controller: LegController, name: str, 
 
 def _answer_statuses(node: ControllerNode, scenario: ScenarioConfig,
                      settings: RealtimeSettings, *, wait: float, started: float,
-                     applied: dict) -> None:
+                     applied: dict, say: Warn) -> None:
     """The controller's loop: polls the bus until the station stops; ``LinkLostError`` when
     no status came within ``wait`` s of ``started`` (time.monotonic), or none for the link's
     ``status_timeout``."""
@@ -520,8 +526,8 @@ def _answer_statuses(node: ControllerNode, scenario: ScenarioConfig,
             continue
         if not announced:
             announced = True
-            _say(f"control: statuses from the station; answering each (settings "
-                 f"{json.dumps(applied)})")
+            say(f"control: statuses from the station; answering each (settings "
+                f"{json.dumps(applied)})")
         if now - node.last_received > link.status_timeout:
             node.send_hold()
             raise LinkLostError(f"no status for {link.status_timeout:g} s "
@@ -529,7 +535,7 @@ def _answer_statuses(node: ControllerNode, scenario: ScenarioConfig,
 
 
 def _write_control_outputs(node: ControllerNode, timing: Timing, metrics: dict,
-                           out: Path) -> None:
+                           out: Path, say: Warn) -> None:
     """control.npz, timing.json and, last, control.json; the controller's last line."""
     rows = node.rows()
     files.save_npz(out / "control.npz", **{k: np.asarray(v) for k, v in vars(rows).items()})
@@ -537,11 +543,11 @@ def _write_control_outputs(node: ControllerNode, timing: Timing, metrics: dict,
     files.write_json(out / "control.json", {**metrics, "timing": timing.to_dict()})
     refused = sum(node.counts[k] for k in ("refused", "refused_unauthenticated",
                                            "refused_session", "refused_ahead"))
-    _say(f"control: {len(rows.time)} statuses answered, latency p50 "
-         f"{_us(timing.latency_p50_s)} p99 {_us(timing.latency_p99_s)} max "
-         f"{_us(timing.latency_max_s)}, {timing.on_time_share:.2%} within the period, "
-         f"{refused} statuses refused; wrote {out / 'control.json'}, control.npz, "
-         "timing.json")
+    say(f"control: {len(rows.time)} statuses answered, latency p50 "
+        f"{_us(timing.latency_p50_s)} p99 {_us(timing.latency_p99_s)} max "
+        f"{_us(timing.latency_max_s)}, {timing.on_time_share:.2%} within the period, "
+        f"{refused} statuses refused; wrote {out / 'control.json'}, control.npz, "
+        "timing.json")
 
 
 def _switch_notes(applied: dict) -> dict:

@@ -4,23 +4,37 @@ Writes ``scorecard.md``, ``scorecard.csv``, ``scorecard.json`` and ``scorecard.p
 five controllers are reference rows computed by the same battery and shipped in
 ``gsp_drake/scoring/reference/scorecard_paper.csv`` (made by ``scripts/make_score_reference.py``);
 a controller scored now replaces its reference row. Its columns, their units and the goals are
-the scorecard metrics' table's (``gsp_drake.metrics.METRICS``).
+the scorecard metrics' table's (``gsp_drake.metrics.METRICS``). ``score(...)`` is the entry a
+notebook calls (and ``gsp-drake score``): the inputs checked, the battery run, the scorecard
+written.
 """
 
 import csv
+import dataclasses
 import io
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from gsp_drake import files
-from gsp_drake.control.registry import resolve_controller
+from gsp_drake.control.registry import read_parameters_file, resolve_controller
+from gsp_drake.errors import refusing
 from gsp_drake.metrics import METRICS, METRICS_BY_NAME, number
-from gsp_drake.scoring.battery import COLUMNS, GOALS, Scorecard, meets_goals
+from gsp_drake.scoring.battery import (
+    COLUMNS,
+    GOALS,
+    Scorecard,
+    battery_sweeps,
+    folder_name,
+    meets_goals,
+    run_battery,
+)
+from gsp_drake.sweeps.sweep import DEFAULT_SCHEDULER_TIMEOUT_S, check_address
 
 REFERENCE = Path(__file__).resolve().parent / "reference" / "scorecard_paper.csv"
 
@@ -159,3 +173,101 @@ def _figure(rows: Sequence[Mapping[str, Any]], kinds: Mapping[str, str], path: P
     fig.tight_layout()
     files.save_figure(fig, path, dpi=100)
     plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- the entry
+@dataclasses.dataclass
+class ScoreResult:
+    """A finished ``score``: the scorecards (the scored controllers, in order), scorecard.md's
+    text, the files written and the seconds the battery and the files took."""
+
+    cards: list[Scorecard]
+    markdown: str
+    written: list[Path]
+    seconds: float
+
+
+def score(controllers: str | Sequence[str], *, out: "str | os.PathLike[str]",
+          parameter_files: Sequence[str | Path] = (),
+          overlay: str | None = None, workers: int | None = None, scheduler: str | None = None,
+          scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT_S, html: bool = False,
+          command: str = "", log: Callable[[str], None] = print,
+          client: Any = None) -> ScoreResult:
+    """Scores ``controllers`` on the battery into ``out`` (runs resumed), what ``gsp-drake
+    score`` calls: the scorecard files beside the paper's reference rows (none beside a
+    battery under ``overlay``), and with ``html`` a Meshcat replay of each in Case 3.
+
+    Args:
+        controllers: shipped names, entry points or ``package.module:Class``, each once.
+        out: the folder (``runs/`` per controller and part, the scorecard files).
+        parameter_files: parameters YAMLs (as ``tune`` writes), each for one scored controller.
+        overlay: a YAML mapping written over every battery scenario.
+        workers, scheduler, scheduler_timeout, client: the Dask cluster (as ``sweep_study``).
+        command: the command line shown in the scorecard (none by default).
+        log: where the progress lines go.
+
+    Raises:
+        InputError: before any run: a controller unknown or named twice, a parameters file
+            not for a scored controller, a battery sweep refused, a bad scheduler address,
+            an unwritable folder, or one in use or holding another study.
+        SchedulerError: a ``RunFailedError``: the scheduler could not be reached.
+    """
+    with refusing():
+        names, fixed, folder = _check_score(controllers, parameter_files, overlay, scheduler,
+                                            out)
+    start = time.perf_counter()
+    cards = run_battery(names, folder, parameters=fixed, workers=workers,
+                        scheduler=scheduler, scheduler_timeout=scheduler_timeout, log=log,
+                        client=client, scenario_overlay=overlay)
+    # The shipped reference rows are of the standard battery: not beside an overlaid one.
+    written = write_scorecard(cards, folder, command=command,
+                              reference=[] if overlay else None)
+    if html:
+        written += _replays(cards, fixed, folder, overlay)
+    return ScoreResult(cards, (folder / "scorecard.md").read_text(), written,
+                       time.perf_counter() - start)
+
+
+def _check_score(controllers: str | Sequence[str],
+                 parameter_files: Sequence[str | Path], overlay: str | None,
+                 scheduler: str | None, out: "str | os.PathLike[str]"
+                 ) -> tuple[list[str], dict[str, dict[str, Any]], Path]:
+    """(the controllers, their parameters, the folder): every battery sweep checked before
+    any run (ValueError); the folder is made last, so a refusal leaves none."""
+    given = [controllers] if isinstance(controllers, str) else list(controllers)
+    names = list(dict.fromkeys(given))
+    if not names:
+        raise ValueError("`controllers`: name at least one controller")
+    if len(names) != len(given):
+        raise ValueError("`controllers`: a controller is named twice")
+    parameters: dict[str, dict[str, Any]] = {}
+    for path in parameter_files:
+        target, values = read_parameters_file(path, names[0] if len(names) == 1 else None)
+        if target is None or target not in names:
+            raise ValueError(f"parameters file {path}: is for {target!r}, which is not "
+                             "scored (`controllers`)")
+        parameters[target] = values
+    for name in names:  # every battery sweep checked before any run
+        battery_sweeps(name, parameters=parameters.get(name), scenario_overlay=overlay)
+    if scheduler is not None:
+        check_address(scheduler)
+    return names, parameters, files.writable_folder(out)
+
+
+def _replays(cards: Sequence[Scorecard], parameters: Mapping[str, Mapping[str, Any]],
+             out: Path, overlay: str | None) -> list[Path]:
+    """A Meshcat replay of each scored controller in Case 3."""
+    from gsp_drake.control.registry import make_controller
+    from gsp_drake.simulation import replay
+    from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
+    from gsp_drake.simulation.scenarios import load_scenario
+
+    written = []
+    for card in cards:
+        loop = build_closed_loop(load_scenario("disturbance_step", overlay=overlay),
+                                 make_controller(card.controller,
+                                                 **parameters.get(card.controller, {})))
+        path = out / f"replay_{folder_name(card.controller)}_case3.html"
+        replay.write_replay(simulate(loop), path)
+        written.append(path)
+    return written

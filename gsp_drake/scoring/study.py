@@ -130,14 +130,14 @@ def check_inputs(*, controller: str, objective: "str | os.PathLike[str] | dict |
     else:
         objective = load_objective(objective, controller)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise ValueError(f"--trials must be a positive integer, got {trials!r}")
+        raise ValueError(f"`trials` must be a positive integer, got {trials!r}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
-        raise ValueError(f"--workers must be a positive integer, got {workers!r}")
+        raise ValueError(f"`workers` must be a positive integer, got {workers!r}")
     if scheduler is not None:
         check_address(scheduler)
     if not (math.isfinite(scheduler_timeout) and scheduler_timeout > 0):
-        raise ValueError(f"--scheduler-timeout must be positive, got {scheduler_timeout}")
+        raise ValueError(f"`scheduler_timeout` must be positive, got {scheduler_timeout}")
     sweeps = part_sweeps(objective.controller, objective.parts)  # each part checked once
     folder = files.writable_folder(out)
     return TunePlan(objective, trials, folder, identity(objective, sweeps),
@@ -189,7 +189,7 @@ def _move_aside(folder: Path, log: Log) -> None:
     for path in sorted(folder.iterdir()):
         if path.is_file() and not path.name.startswith("."):
             path.rename(kept / path.name)
-    log(f"--new: the previous study's files are in {kept}")
+    log(f"`new`: the previous study's files are in {kept}")
 
 
 def _storage(optuna: types.ModuleType, database: Path) -> "optuna.storages.RDBStorage":
@@ -198,8 +198,8 @@ def _storage(optuna: types.ModuleType, database: Path) -> "optuna.storages.RDBSt
         return optuna.storages.RDBStorage(f"sqlite:///{database.resolve()}")
     except Exception as error:  # sqlalchemy's DatabaseError, optuna's schema RuntimeError
         raise ValueError(f"{database}: not an Optuna study database ({type(error).__name__}: "
-                         f"{one_line(error)}); use --new to start the folder over, or "
-                         "another --out") from None
+                         f"{one_line(error)}); use `new` to start the folder over, or "
+                         "another `out`") from None
 
 
 def _open_study(optuna: types.ModuleType, plan: TunePlan, log: Log) -> "optuna.Study":
@@ -220,9 +220,9 @@ def _open_study(optuna: types.ModuleType, plan: TunePlan, log: Log) -> "optuna.S
             problem = (f"holds another tuning study: {path or 'sha256'} differs (there "
                        f"{shorten(was)}, here {shorten(now)})")
         if not plan.new:
-            raise ValueError(f"{plan.out}: {database.name} {problem}; rerun with --new to "
+            raise ValueError(f"{plan.out}: {database.name} {problem}; rerun with `new` to "
                              "start the folder over (the old files are kept under "
-                             "previous-<date>/), or use another --out")
+                             "previous-<date>/), or use another `out`")
         storage.engine.dispose()
         _move_aside(plan.out, log)
     storage = _storage(optuna, database)

@@ -16,6 +16,7 @@ import os
 import time
 from typing import TYPE_CHECKING, Any
 
+from gsp_drake.errors import refusing
 from gsp_drake.scoring.objective import Objective
 from gsp_drake.scoring.outputs import TuneResult, write_outputs
 from gsp_drake.scoring.study import (
@@ -71,9 +72,23 @@ def tune(controller: str, objective: "str | os.PathLike[str] | dict | Objective"
          out: "str | os.PathLike[str]", *, trials: int, workers: int | None = None,
          scheduler: str | None = None, scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT_S,
          new: bool = False, log: Log = print, client: Any = None) -> TuneResult:
-    """Checks the inputs, then runs (or resumes) the tuning of ``controller`` into ``out``;
-    ``objective``: a spec path, its data or an ``Objective``."""
-    plan = check_inputs(controller=controller, objective=objective, trials=trials, out=out,
-                        workers=workers, scheduler=scheduler,
-                        scheduler_timeout=scheduler_timeout, new=new)
-    return run_plan(plan, log=log, client=client)
+    """Runs (or resumes) the tuning of ``controller`` into ``out``, what ``gsp-drake tune``
+    calls; ``objective``: a spec path, its data or an ``Objective``; ``log``: where its
+    progress lines go (a parameter in backticks, `` `new` ``).
+
+    Raises:
+        InputError: an input refused before any trial (the controller, the objective, the
+            counts, the cluster's options, the folder: unwritable, in use, or another study's
+            without ``new``).
+        SchedulerError: a ``RunFailedError``: the scheduler could not be reached, or the
+            cluster was lost (the same call resumes).
+        TuneInterrupted: Ctrl-C / SIGTERM (the same call resumes).
+    """
+    with refusing():
+        plan = check_inputs(controller=controller, objective=objective, trials=trials,
+                            out=out, workers=workers, scheduler=scheduler,
+                            scheduler_timeout=scheduler_timeout, new=new)
+    with contextlib.ExitStack() as stack:
+        with refusing():  # the folder's lock and study, before any trial
+            study = stack.enter_context(opened(plan, log=log))
+        return run_study(study, plan, log=log, client=client)

@@ -251,7 +251,7 @@ def _resolve_controller(scenario: ScenarioConfig, controller: LegController | st
     if controller is None:
         if scenario.controller is None or not scenario.controller.name:
             raise ValueError(f"scenario {scenario.name} names no controller: give one "
-                             "(--controller) or add 'controller: {name: ...}' to it")
+                             "(`controller`) or add 'controller: {name: ...}' to it")
         return (make_controller(scenario.controller.name, **scenario.controller.parameters),
                 scenario.controller.name)
     if isinstance(controller, str):

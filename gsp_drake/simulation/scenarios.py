@@ -287,13 +287,21 @@ class ScenarioConfig:
         return scenario_data(self) == scenario_data(other)
 
     def station_config(self) -> StationConfig:
-        """The station's section of this scenario (its own objects, not copies)."""
+        """The station's section of this scenario.
+
+        Returns:
+            A ``StationConfig`` holding this scenario's own objects (not copies).
+        """
         return StationConfig(time_step=self.time_step, faults=self.faults,
                              disturbance=self.disturbance, drives=self.drives,
                              uncertainty=self.uncertainty)
 
     def stack_config(self) -> StackConfig:
-        """The controller stack's section of this scenario."""
+        """The controller stack's section of this scenario.
+
+        Returns:
+            A ``StackConfig`` of this scenario's step, FK mode and controller.
+        """
         return StackConfig(time_step=self.time_step, fk_mode=self.fk_mode,
                            controller=self.controller)
 
@@ -494,8 +502,8 @@ def load_scenario(name_or_path: str | Path, *, overlay: str | None = None,
     config = _overlay(base, raw, f"scenario file {path}", path.parent)
     config.name = (raw.get("name") if isinstance(raw, dict) else None) or path.stem
     if overlay:
-        config = _overlay(config, files.parse_yaml(overlay, "--scenario-text"),
-                          "--scenario-text", Path.cwd())
+        config = _overlay(config, files.parse_yaml(overlay, "`overlay`"),
+                          "`overlay`", Path.cwd())
     try:
         config.validate()
         config.load_geometry()  # a missing or bad geometry file is refused now, by name

@@ -52,8 +52,8 @@ def whole_rows(path: str | Path, header: list[str]
             return rows, 0
         if files.csv_header_problem(first, required=header, exact=True) is not None:
             raise StudyMismatchError(f"{path}: its columns are not this study's "
-                                     f"({shorten(first)}); use --new to start the folder "
-                                     "over, or another --out")
+                                     f"({shorten(first)}); use `new` to start the folder "
+                                     "over, or another `out`")
         for cells in reader:
             if len(cells) != len(header) or row_checksum(cells[:-1]) != cells[-1] \
                     or cells[0] in rows:
@@ -141,7 +141,7 @@ def folder_lock(folder: str | Path) -> Iterator[None]:
         holder = os.pread(descriptor, 64, 0).decode(errors="replace").strip() or "unknown"
         os.close(descriptor)
         raise ValueError(f"{folder} is in use by another sweep (process {holder}): wait for "
-                         "it to end, or use another --out") from None
+                         "it to end, or use another `out`") from None
     try:
         os.ftruncate(descriptor, 0)
         os.pwrite(descriptor, f"{os.getpid()}\n".encode(), 0)
@@ -191,14 +191,14 @@ def bind_folder(folder: str | Path, resolved: dict[str, Any], digest: str, *, ne
             more = f" (and {len(differ) - 1} more)" if len(differ) > 1 else ""
             raise StudyMismatchError(
                 f"{folder} holds another study: {path} differs (there {shorten(was)}, here "
-                f"{shorten(now)}){more}; rerun with --new to start the folder over (the old "
-                "results are kept under previous-<date>/), or use another --out")
+                f"{shorten(now)}){more}; rerun with `new` to start the folder over (the old "
+                "results are kept under previous-<date>/), or use another `out`")
         if same:
             return
     elif results.exists() and not new:
         raise StudyMismatchError(f"{folder} holds results.csv without {STUDY_FILE} (an older "
-                                 "gsp-drake's sweep): use --new to start the folder over, or "
-                                 "another --out")
+                                 "gsp-drake's sweep): use `new` to start the folder over, or "
+                                 "another `out`")
     if study.exists() or results.exists():
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         kept = folder / f"previous-{stamp}"
@@ -206,6 +206,6 @@ def bind_folder(folder: str | Path, resolved: dict[str, Any], digest: str, *, ne
         for entry in sorted(folder.iterdir()):
             if entry.is_file() and entry.name != ".lock" and not entry.name.startswith("."):
                 entry.rename(kept / entry.name)
-        log(f"--new: the previous study's files are in {kept}")
+        log(f"`new`: the previous study's files are in {kept}")
     files.write_text(study, yaml.safe_dump({"sha256": digest, "study": resolved},
                                            sort_keys=False))

@@ -314,8 +314,8 @@ def build_sweep(raw: object, path: str | Path, *, max_runs: int = DEFAULT_MAX_RU
     total = sum(counts.values())
     if total > max_runs:
         each = ", ".join(f"{c}: {n:,}" for c, n in counts.items())
-        raise ValueError(f"{where}: {total:,} runs ({each}) are more than --max-runs "
-                         f"{max_runs:,}; raise it with --max-runs N if you mean it")
+        raise ValueError(f"{where}: {total:,} runs ({each}) are more than `max_runs` "
+                         f"{max_runs:,}; raise it with `max_runs` N if you mean it")
     _check_parameters(parameters, head.controllers, where)
     _check_values(scenario, head.controllers, grid, ranges, where, parameters)
     geometry = scenario.load_geometry()
@@ -402,7 +402,7 @@ def _read_grid(grid_raw: object, head: SweepHead, where: str, *, max_runs: int,
                              f"{shorten(values)}")
         if len(values) > max_runs:
             raise ValueError(f"{where}: grid {key} has {len(values)} values, more than "
-                             f"--max-runs {max_runs}")
+                             f"`max_runs` {max_runs}")
         grid[key] = _typed_values(key, values, _key_type(key, head.controllers, where), where)
         seen = set()
         for value in grid[key]:

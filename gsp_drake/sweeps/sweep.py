@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from gsp_drake import files
 from gsp_drake.control.registry import check_controller, resolve_controller
-from gsp_drake.errors import one_line
+from gsp_drake.errors import RunFailedError, one_line, refusing
 from gsp_drake.metrics import run_metrics
 from gsp_drake.simulation.closed_loop import (
     ClosedLoop,
@@ -70,8 +70,9 @@ _ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss|ucx)://)?(\[[0-9a-fA-F:.]+\]|[A-Za-z
                       r":(\d{1,5})$")
 
 
-class SchedulerError(RuntimeError):
-    """The Dask scheduler could not be reached (a failure while running: exit 1)."""
+class SchedulerError(RunFailedError):
+    """The Dask scheduler could not be reached, or the cluster was lost: a failure while
+    running (the command line: one line, exit 1)."""
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -90,7 +91,7 @@ def check_address(address: str) -> str:
     otherwise."""
     match = _ADDRESS.match(address or "")
     if not match or not 0 < int(match.group(3)) < 65536:
-        raise ValueError(f"--scheduler {address!r}: not a scheduler address (tcp://HOST:PORT)")
+        raise ValueError(f"`scheduler` {address!r}: not a scheduler address (tcp://HOST:PORT)")
     return address
 
 
@@ -101,11 +102,11 @@ def worker_count(requested: int | None, runs: int, log: Log = print) -> int:
         os.cpu_count() or 1
     count = requested or cores
     if count > cores:
-        log(f"note: --workers {count} is more than the {cores} cores here: using {cores}")
+        log(f"note: `workers` {count} is more than the {cores} cores here: using {cores}")
         count = cores
     if count > runs:
         if requested:
-            log(f"note: --workers {count} for {runs} runs to go: using {runs}")
+            log(f"note: `workers` {count} for {runs} runs to go: using {runs}")
         count = runs
     return max(1, count)
 
@@ -190,8 +191,14 @@ def sweep_study(spec: str | Path | Sweep, out: str | Path, *, workers: int | Non
                 max_runs: int = DEFAULT_MAX_RUNS,
                 scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT_S,
                 client: "Client | None" = None) -> SweepResult:
-    """``run_sweep``, returning the ``SweepResult``."""
-    sweep = spec if isinstance(spec, Sweep) else load_sweep(spec, max_runs=max_runs)
+    """Runs (or resumes) a sweep (a spec path or a shipped spec's name, or a loaded ``Sweep``)
+    into ``out``, what ``gsp-drake sweep`` calls; returns the ``SweepResult``. The spec, the
+    cluster's options and the folder (writable, not in use, not another study's unless
+    ``new``) are checked before any run (``InputError``); an unreachable or lost scheduler is
+    a ``SchedulerError`` (a ``RunFailedError``); Ctrl-C / SIGTERM a ``SweepInterrupted``.
+    ``log``: where its progress lines go (a parameter in backticks, `` `new` ``)."""
+    with refusing():
+        sweep = spec if isinstance(spec, Sweep) else load_sweep(spec, max_runs=max_runs)
     return run_studies([(sweep, out)], workers=workers, scheduler=scheduler, log=log, new=new,
                        scheduler_timeout=scheduler_timeout, client=client)[0]
 
@@ -202,27 +209,16 @@ def run_studies(jobs: Iterable[tuple[Sweep, str | Path]], *, workers: int | None
                 client: "Client | None" = None, plots: bool = True) -> list[SweepResult]:
     """Runs (or resumes) several sweeps, ``jobs`` = [(Sweep, folder)], on one Dask cluster,
     their runs interleaved; a run that two of them share (the same id) runs once and is
-    written to both. Returns a ``SweepResult`` per job."""
-    if scheduler is not None:
-        check_address(scheduler)
-    if not (math.isfinite(scheduler_timeout) and scheduler_timeout > 0):
-        raise ValueError(f"--scheduler-timeout must be positive, got {scheduler_timeout}")
+    written to both. Returns a ``SweepResult`` per job. The options and each folder are
+    checked, locked and bound before any run (``InputError``)."""
+    with refusing():
+        if scheduler is not None:
+            check_address(scheduler)
+        if not (math.isfinite(scheduler_timeout) and scheduler_timeout > 0):
+            raise ValueError(f"`scheduler_timeout` must be positive, got {scheduler_timeout}")
     with contextlib.ExitStack() as stack:
-        bound: list[_Bound] = []
-        for sweep, path in jobs:
-            out = files.writable_folder(path)
-            results = ResultsFile(out / "results.csv", columns(sweep))
-            stack.enter_context(folder_lock(out))
-            bind_folder(out, sweep.resolved, sweep.digest, new=new, log=log)
-            dropped = results.load()
-            stack.callback(results.close)
-            if dropped:
-                log(f"dropped {dropped} incomplete or repeated row(s) of {results.path}: "
-                    "they run again")
-            todo = sum(task.run not in results.rows for task in sweep.tasks())
-            log(f"sweep {sweep.spec_path.name}: {sweep.run_count} runs, "
-                f"{sweep.run_count - todo} already in {results.path}, {todo} to run")
-            bound.append((sweep, out, results, todo))
+        with refusing():
+            bound = [_bind(stack, sweep, path, new=new, log=log) for sweep, path in jobs]
         todo_count = sum(b[3] for b in bound)
         if todo_count:
             _run_todo(bound, todo_count, workers, scheduler, scheduler_timeout, client, log)
@@ -235,6 +231,25 @@ def run_studies(jobs: Iterable[tuple[Sweep, str | Path]], *, workers: int | None
             counts[row["status"]] = counts.get(row["status"], 0) + 1
         found.append(SweepResult(results.path, sweep.run_count, counts, todo))
     return found
+
+
+def _bind(stack: contextlib.ExitStack, sweep: Sweep, path: str | Path, *, new: bool,
+          log: Log) -> _Bound:
+    """One job's folder: checked writable, locked and bound to its study (the lock and the
+    results file held by ``stack``), its results loaded; says how many runs are to go."""
+    out = files.writable_folder(path)
+    results = ResultsFile(out / "results.csv", columns(sweep))
+    stack.enter_context(folder_lock(out))
+    bind_folder(out, sweep.resolved, sweep.digest, new=new, log=log)
+    dropped = results.load()
+    stack.callback(results.close)
+    if dropped:
+        log(f"dropped {dropped} incomplete or repeated row(s) of {results.path}: "
+            "they run again")
+    todo = sum(task.run not in results.rows for task in sweep.tasks())
+    log(f"sweep {sweep.spec_path.name}: {sweep.run_count} runs, "
+        f"{sweep.run_count - todo} already in {results.path}, {todo} to run")
+    return sweep, out, results, todo
 
 
 def connect(*, workers: int | None = None, scheduler: str | None = None,
