@@ -44,14 +44,18 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
+# sg_execution_times.rst: sphinx-gallery's "Computation times" pages, not written (they load
+# jQuery and DataTables from a CDN); an older build's copies are not read either.
 exclude_patterns = ["_build", ".gitignore", "auto_examples/*.ipynb",
-                    "auto_examples/*.py", "auto_examples/*.zip", "auto_examples/*.json"]
+                    "auto_examples/*.py", "auto_examples/*.zip", "auto_examples/*.json",
+                    "sg_execution_times.rst", "auto_examples/sg_execution_times.rst"]
 
 # ------------------------------------------------------------------------ HTML: the theme
 html_theme = "pydata_sphinx_theme"
 html_title = f"gsp-drake {release}"
 html_static_path = ["_static"]
-html_css_files = []
+# gsp_drake.css: code blocks wrap their long lines (no block hides its right part).
+html_css_files = ["gsp_drake.css"]
 html_theme_options = {
     "navigation_depth": 2,
     "show_toc_level": 2,
@@ -161,6 +165,7 @@ sphinx_gallery_conf = {
     "matplotlib_animations": False,
     "reset_modules": ("matplotlib",),
     "show_signature": False,
+    "write_computation_times": False,  # its pages load scripts from a CDN: nothing from outside
 }
 
 

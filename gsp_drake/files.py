@@ -7,6 +7,7 @@ import dataclasses
 import errno
 import json
 import os
+import re
 import tempfile
 import typing
 from collections.abc import Iterator, Sequence
@@ -21,9 +22,15 @@ from gsp_drake.errors import one_line
 MAX_YAML_BYTES = 10 * 1024 ** 2  # a scenario, geometry or spec file is a few KB
 
 
+MAX_YAML_DEPTH = 100  # nesting levels; a scenario nests 5, and PyYAML recurses per level
+
+
 class _NoAliasLoader(yaml.SafeLoader):
     """PyYAML's safe loader, refusing aliases: ``*name`` copies a node, and a 1 KB file of
-    nested aliases expands to gigabytes (drake's loader expands them too)."""
+    nested aliases expands to gigabytes (drake's loader expands them too); and nesting over
+    ``MAX_YAML_DEPTH`` levels (its composer recurses: 5000 levels were a RecursionError)."""
+
+    _depth = 0
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         if self.check_event(yaml.AliasEvent):
@@ -31,7 +38,24 @@ class _NoAliasLoader(yaml.SafeLoader):
             raise yaml.constructor.ConstructorError(
                 None, None, f"YAML aliases (*{event.anchor}) are not accepted",
                 event.start_mark)
-        return super().compose_node(parent, index)
+        if self._depth >= MAX_YAML_DEPTH:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"nested more than {MAX_YAML_DEPTH} levels deep",
+                self.peek_event().start_mark)
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+# YAML 1.1 (PyYAML) reads a float only with a dot and a signed exponent: `1e6`, `1e+6` and
+# `1.0e6` are strings there, numbers in YAML 1.2 and in drake's loader. The 1.2 form reads as a
+# float in every file the package reads (appended: ints, `.inf` and 1.1 floats keep their
+# resolvers; a quoted '1e6' stays a string).
+_YAML12_FLOAT = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$")
+_NoAliasLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT,
+                                     list("-+0123456789."))
 
 
 def parse_yaml(text: str, what: str) -> Any:

@@ -181,7 +181,8 @@ class ScorecardMetric:
     of battery part ``part`` at the grid values ``where`` (the part's run if it has one);
     "share": the share of the part's runs (None unless all are there) that are ok with
     ``source`` below ``below``; "failed": how many runs of the whole battery are not ok.
-    ``better``: "lower" or "higher"; ``goal``: the all-claims goal (issue 15), if it has one.
+    ``better``: "lower" or "higher";
+    ``goal``: the all-claims goal (the paper's claim it checks), if it has one.
     """
 
     name: str

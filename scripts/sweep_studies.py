@@ -13,12 +13,15 @@ matters as the workspace grows.
 
 import argparse
 import json
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import NullFormatter  # noqa: E402
 
 from gsp_drake import files  # noqa: E402
 from gsp_drake.control.registry import resolve_controller  # noqa: E402
@@ -31,23 +34,26 @@ from gsp_drake.kinematics.workspace import is_admissible  # noqa: E402
 from gsp_drake.paper.names import PAPER_CONTROLLERS  # noqa: E402
 from gsp_drake.sweeps import sweep  # noqa: E402
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 LIMIT_M = 1e-3
 
 
-def _rows(name, out, workers):
+def _rows(name: str, out: Path, workers: int | None) -> list[dict]:
     results = sweep.run_sweep(name, out / name, workers=workers)
     return sweep.read_results(results)
 
 
-def _value(row, key="average_tracking_error_m"):
+def _value(row: dict, key: str = "average_tracking_error_m") -> float:
     return float(row[key]) if row["status"] == "ok" and row[key] != "" else np.nan
 
 
-def _z(cell):
+def _z(cell: str) -> float:
     return json.loads(cell)[2]
 
 
-def robustness(rows, out):
+def robustness(rows: list[dict], out: Path) -> dict:
     masses = sorted({float(r["uncertainty.mass_scale"]) for r in rows})
     steps = sorted({_z(r["disturbance.step_force"]) for r in rows})
     fig, axes = plt.subplots(1, len(PAPER_CONTROLLERS), figsize=(17, 3.8), sharey=True)
@@ -78,7 +84,10 @@ def robustness(rows, out):
     return {"masses": masses, "step_forces_N": steps, "controllers": summary}
 
 
-def step_rejection(rows, out):
+def step_rejection_figure(rows: list[dict]) -> tuple["Figure", dict]:
+    """The step-rejection study's figure (error against d0, a line per step force; the x
+    ticks at the grid's d0 values, plain numbers, no minor labels to overlap them) and its
+    table."""
     d0s = sorted({float(r["controller.d0"]) for r in rows})
     steps = sorted({_z(r["disturbance.step_force"]) for r in rows})
     fig, ax = plt.subplots(figsize=(7, 4.2))
@@ -89,16 +98,24 @@ def step_rejection(rows, out):
         ax.loglog([m[0] for m in mine], [m[1] for m in mine], "o-", label=f"step {step:g} N")
         table[f"{step:g}"] = {f"{d:g}": v for d, v in mine}
     ax.axhline(LIMIT_M, color="k", ls=":", lw=0.8)
+    ax.set_xticks(d0s, [f"{d:g}" for d in d0s])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set(xlabel="switching gain d0", ylabel="final-second tracking error (m)",
            title="Claim: the proposed controller rejects the Case 3 step")
     ax.grid(True, which="both", lw=0.3)
     ax.legend(fontsize=8)
+    return fig, {"d0": d0s, "error_m_by_step_then_d0": table}
+
+
+def step_rejection(rows: list[dict], out: Path) -> dict:
+    """study_step_rejection.png (see ``step_rejection_figure``); returns its table."""
+    fig, summary = step_rejection_figure(rows)
     files.save_figure(fig, out / "study_step_rejection.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
-    return {"d0": d0s, "error_m_by_step_then_d0": table}
+    return summary
 
 
-def saturation(rows, out):
+def saturation(rows: list[dict], out: Path) -> dict:
     deltas = sorted(float(r["controller.delta"]) for r in rows)
     by = {float(r["controller.delta"]): r for r in rows}
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -119,7 +136,7 @@ def saturation(rows, out):
     return {"delta": deltas, "force_total_variation_N": tv, "error_m": err}
 
 
-def effort(rows, out):
+def effort(rows: list[dict], out: Path) -> dict:
     steps = sorted({float(r["time_step"]) for r in rows})
     d0s = sorted({float(r["controller.d0"]) for r in rows})
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -148,7 +165,7 @@ def effort(rows, out):
     return {"time_step_s": steps, "d0": d0s, "by_time_step_then_d0": table}
 
 
-def fk_guesses(out, points=400, seed=3):
+def fk_guesses(out: Path, points: int = 400, seed: int = 3) -> dict:
     """True-pose rate and LM iterations of the three guesses (the learned ones trained on the
     default ±8 cm / ±8° workspace) as the sampled workspace grows."""
     geometry = GspGeometry.default()
@@ -157,7 +174,8 @@ def fk_guesses(out, points=400, seed=3):
     scales = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
     base = Workspace()
     rng = np.random.default_rng(seed)
-    results = {kind: {"true_pose_share": [], "iterations_median": []} for kind in solvers}
+    results: dict[str, dict[str, list[float]]] = {
+        kind: {"true_pose_share": [], "iterations_median": []} for kind in solvers}
     used = []
     for scale in scales:
         workspace = Workspace(translation_xy=base.translation_xy * scale,
@@ -201,7 +219,7 @@ def fk_guesses(out, points=400, seed=3):
     return {"workspace_scale": scales, "poses": used, **results}
 
 
-def main():
+def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results/studies")

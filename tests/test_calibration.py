@@ -5,6 +5,9 @@ of repeated fits, planned poses against random ones, FK with leg reading offsets
 command's files and refusals."""
 
 import dataclasses
+import re
+import shlex
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -261,7 +264,7 @@ def _write(path, header, rows):
     ("missing", "missing column 'r6'"),
     ("nan", r"line 4, column r2 = nan: must be finite"),
     ("word", "line 3, column x: 'abc' is not a number"),
-    ("few", "too few for the 42 parameters"),
+    ("few", r"6 distinct poses \(of 6 rows\): at least 10 are needed"),
     ("one_orientation", "all at one orientation"),
     ("quaternion", r"line 2: the quaternion \(qw, qx, qy, qz\) has norm 1\.09"),
     ("millimetres", "check units"),
@@ -336,3 +339,274 @@ def test_plan_refuses_a_box_without_reachable_poses(tmp_path, capsys):
                  str(tmp_path / "p.csv")]) == 2
     assert "--poses 501 / --candidates 3000: at most 500 poses" in capsys.readouterr().err
     assert not (tmp_path / "p.csv").exists()
+
+
+# ---------------------------------------------------------------- issue 28: a first hour
+
+
+GUIDE = Path(__file__).resolve().parents[1] / "docs" / "guides" / "calibration.md"
+
+
+def _guide_commands() -> list[list[str]]:
+    """The guide's ``gsp-drake calibrate`` commands, in order (continuation lines joined)."""
+    text = GUIDE.read_text()
+    blocks = re.findall(r"^```[^\n]*\n(.*?)^```", text, flags=re.S | re.M)
+    commands = []
+    for block in blocks:
+        for line in block.replace("\\\n", " ").splitlines():
+            if line.startswith("gsp-drake calibrate"):
+                commands.append(shlex.split(line)[1:])
+    return commands
+
+
+def test_the_guide_runs_as_written(tmp_path, monkeypatch, capsys, geometry):
+    """Each ``gsp-drake calibrate`` command of the guide, in order, in an empty folder: none
+    needs a file the guide does not make; the drawn platform is written beside the
+    measurements and is what the calibration recovers (to ~0.2 mm, with 10 µm noise)."""
+    commands = _guide_commands()
+    assert [c[1] for c in commands[:2]] == ["plan", "simulate"] and len(commands) >= 3
+    monkeypatch.chdir(tmp_path)
+    for argv in commands:
+        assert main(argv) == 0, argv
+    out = capsys.readouterr().out
+    assert "wrote measurements_truth.yaml: the platform drawn" in out
+    truth = GspGeometry.from_yaml(tmp_path / "measurements_truth.yaml")
+    np.testing.assert_array_equal(
+        truth.base_points,
+        calibration.perturbed_geometry(geometry, np.random.default_rng(1)).base_points)
+    calibrated = GspGeometry.from_yaml(tmp_path / "results" / "calibration" /
+                                       "calibrated.yaml")
+    error = calibration.parameters_of(calibrated) - calibration.parameters_of(truth)
+    nominal = calibration.parameters_of(geometry) - calibration.parameters_of(truth)
+    assert np.sqrt(np.mean(error ** 2)) < 0.1 * np.sqrt(np.mean(nominal ** 2))
+
+
+def _exit_code(argv: list[str]) -> int:
+    """``main(argv)``'s exit status, argparse's refusals (SystemExit) included."""
+    try:
+        return main(argv)
+    except SystemExit as stop:
+        return int(stop.code)
+
+
+def test_simulate_draws_the_platform_from_build_errors(tmp_path, geometry, capsys):
+    """--build-errors J,O --seed N: the platform perturbed_geometry draws with that seed,
+    then the noise from the same generator; --truth and --build-errors exclusive, one
+    required; --geometry only with --build-errors."""
+    poses = tmp_path / "poses.csv"
+    rng = np.random.default_rng(4)
+    P = geometry.home_position + rng.uniform(-0.05, 0.05, (12, 3))
+    Q = rpy_quaternion(*rng.uniform(-0.1, 0.1, (12, 3)).T)
+    calibration_files.write_poses(poses, P, Q)
+    _, P, Q = calibration_files.read_poses(poses)  # as the command reads them (normalised)
+    out = tmp_path / "meas.csv"
+    written = report.write_simulated_measurements(out, poses=poses, build_errors=(3e-3, 2e-3),
+                                                  pose_std=1e-5, reading_std=1e-6, seed=9)
+    assert written.truth_file == tmp_path / "meas_truth.yaml"
+    rng = np.random.default_rng(9)
+    truth = calibration.perturbed_geometry(geometry, rng, joint_error=3e-3, offset_error=2e-3)
+    assert GspGeometry.from_yaml(written.truth_file) == truth
+    noise = report.noise_model(truth, 1e-5, None, 1e-6)
+    expected = calibration.simulate_measurements(truth, P, Q, noise=noise, rng=rng)
+    np.testing.assert_array_equal(calibration_files.read_measurements(out).readings,
+                                  expected.readings)
+    # --truth as before: the noise drawn first from the seed's generator.
+    plain = report.write_simulated_measurements(tmp_path / "m2.csv", poses=poses,
+                                                truth=written.truth_file, seed=9,
+                                                pose_std=1e-5, reading_std=1e-6)
+    assert plain.truth_file is None and not (tmp_path / "m2_truth.yaml").exists()
+    again = calibration.simulate_measurements(truth, P, Q, noise=noise,
+                                              rng=np.random.default_rng(9))
+    np.testing.assert_array_equal(plain.measurements.readings, again.readings)
+    base = ["calibrate", "simulate", "--poses", str(poses), "--out", str(tmp_path / "m3.csv")]
+    for extra, message in (
+            ([], "one of the arguments --truth --build-errors is required"),
+            (["--truth", "t.yaml", "--build-errors", "1e-3,1e-3"], "not allowed with"),
+            (["--build-errors", "1e-3"], "must be JOINT_M,OFFSET_M"),
+            (["--build-errors", "0.5,0"], "--build-errors must be two numbers in [0, 0.01]"),
+            (["--truth", str(written.truth_file), "--geometry", "n.yaml"],
+             "--geometry is the nominal --build-errors are drawn about")):
+        assert _exit_code(base + extra) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "m3.csv").exists()
+
+
+def _campaign(truth, count, seed=0, *, box=0.05, angle=0.1):
+    """``count`` noise-free measurements of ``truth`` at random poses about home."""
+    rng = np.random.default_rng(seed)
+    P = truth.home_position + rng.uniform(-box, box, (count, 3))
+    Q = rpy_quaternion(*rng.uniform(-angle, angle, (count, 3)).T)
+    return calibration.simulate_measurements(truth, P, Q)
+
+
+@pytest.mark.parametrize("case, message", [
+    ("every_row_twice", r"pose 13 \(t = 12\) repeats pose 1 \(t = 0\) \(0\.0 µm and 0\.0 µrad "
+                        r"apart; 12 of the 24 rows repeat an earlier pose\): give each pose once"),
+    ("two_poses_15_passes", r"2 distinct poses \(of 30 rows\): at least 10 are needed"),
+    ("repeats_with_noise", r"pose 13 \(t = 12\) repeats pose 1 \(t = 0\) \(\d+\.\d µm and "),
+    ("nine_poses", r"9 distinct poses \(of 9 rows\): at least 10 are needed"),
+])
+def test_repeated_or_too_few_distinct_poses_are_refused(tmp_path, geometry, truth, case,
+                                                        message):
+    """A pose given twice is refused (not merged: the user averages repeats), and fewer than
+    10 distinct poses; a noisy repeat (10 µm, 20 µrad) is the same pose."""
+    single = _campaign(truth, 9 if case == "nine_poses" else 12)
+    if case == "two_poses_15_passes":
+        index = np.tile([0, 1], 15)
+    elif case == "nine_poses":
+        index = np.arange(9)
+    else:
+        index = np.concatenate([np.arange(12), np.arange(12)])
+    m = single.subset(index)
+    m = calibration.Measurements(m.positions, m.quaternions, m.readings,
+                                 np.arange(len(index), dtype=float))
+    if case == "repeats_with_noise":
+        noise = calibration.NoiseModel(1e-5, 2e-5, 1e-6)
+        m = calibration.Measurements(*noise.perturb(m.positions, m.quaternions, m.readings,
+                                                    np.random.default_rng(0)), m.times)
+    path = tmp_path / "m.csv"
+    calibration_files.write_measurements(path, m)
+    with pytest.raises(InputError, match=message):
+        report.calibrate_measurements(path, out=tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_held_out_poses_are_distinct_from_fitted_ones(geometry, truth):
+    """The library's study refuses a hold-out that copies a fitted pose (check_measurements
+    refuses every repeat; run_study, called directly, the copies it would validate on)."""
+    m = _campaign(truth, 15)
+    doubled = m.subset(np.concatenate([np.arange(15), np.arange(15)]))
+    with pytest.raises(ValueError, match=r"held-out pose \d+ repeats fitted pose \d+ \(0\.0 µm"):
+        report.run_study(geometry, doubled)
+    study = report.run_study(geometry, m)
+    assert not np.isin(study.holdout_index, study.fit_index).any()
+    assert len(report.repeated_poses(m)) == 0
+
+
+def test_spreadsheet_exports(tmp_path, truth):
+    """A UTF-8 byte-order mark (Excel's "CSV UTF-8") is read; a ';'-separated export with
+    comma decimals is named as such, in one line."""
+    m = _campaign(truth, 12)
+    path = tmp_path / "m.csv"
+    calibration_files.write_measurements(path, m)
+    text = path.read_text()
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    read = calibration_files.read_measurements(path)
+    np.testing.assert_array_equal(read.readings, m.readings)
+    path.write_text(text.replace(",", ";").replace(".", ","))
+    with pytest.raises(ValueError, match=r"^measurement file .*m\.csv: the header is one "
+                                         r"column, 't;x;y;z;.*', separated by ';': the file "
+                                         r"must be comma-separated, with decimal points"):
+        calibration_files.read_measurements(path)
+    path.write_text(text.replace(",", "\t"))
+    with pytest.raises(ValueError, match="separated by tabs"):
+        calibration_files.read_poses(path)
+
+
+def test_plan_and_simulate_refuse_a_folder_as_out(tmp_path, capsys, truth):
+    poses = tmp_path / "poses.csv"
+    calibration_files.write_poses(poses, *_pose_arrays(_campaign(truth, 12)))
+    for argv in (["calibrate", "plan", "--poses", "10", "--out", str(tmp_path)],
+                 ["calibrate", "simulate", "--build-errors", "1e-3,1e-3", "--poses",
+                  str(poses), "--out", str(tmp_path)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"gsp-drake: error: --out {tmp_path} is a folder: give the "
+                              "file to write") and len(err.splitlines()) == 1, err
+    assert main(["calibrate", "plan", "--poses", "9", "--out", str(poses)]) == 2
+    assert "--poses must be at least 10" in capsys.readouterr().err
+
+
+def _pose_arrays(m):
+    return m.positions, m.quaternions
+
+
+def _thin_platform(geometry):
+    """Table 1 with its platform joints shrunk to a 3.8 cm radius and home at 0.85 m: the home
+    leg Jacobian's condition number 54.7, above the operating workspace's limit 50."""
+    return dataclasses.replace(geometry, home_position=np.array([0.0, 0.0, 0.85]),
+                               platform_points=geometry.platform_points * 0.07597031945,
+                               stroke_limits=np.array([0.6, 1.5]))
+
+
+def test_the_prediction_works_at_any_accepted_geometry(tmp_path, geometry):
+    """A nominal whose home condition number (54.7) exceeds the workspace's limit (50): the
+    study used to fit and then crash drawing the workspace poses; the prediction's workspace
+    takes twice the home's limit; a workspace without any admissible pose falls back to the
+    fitted poses, said so in report.md."""
+    thin = _thin_platform(geometry)
+    assert abs(thin.home_condition_number - 54.7) < 1e-3
+    built = calibration.perturbed_geometry(thin, np.random.default_rng(1))
+    rng = np.random.default_rng(0)
+    P = thin.home_position + rng.uniform(-0.08, 0.08, (40, 3))
+    Q = rpy_quaternion(*rng.uniform(-0.14, 0.14, (40, 3)).T)
+    measured = calibration.simulate_measurements(built, P, Q)
+    nominal = tmp_path / "thin.yaml"
+    nominal.write_text(yaml.safe_dump(thin.to_dict()))
+    path = tmp_path / "m.csv"
+    calibration_files.write_measurements(path, measured)
+    study = report.calibrate_measurements(path, out=tmp_path / "out", geometry=nominal)
+    assert study.prediction["where"] == "workspace"
+    assert study.prediction["workspace"]["max_condition"] == pytest.approx(
+        2 * study.result.geometry.home_condition_number)
+    assert np.isfinite(study.prediction["position_std_after_m_rms"])
+    assert (tmp_path / "out" / "report.md").exists()
+    closed = report.predict(study.result, workspace=report.Workspace(stroke_margin=1.0),
+                            measured=measured.subset(study.fit_index))
+    assert closed["where"] == "measured poses" and closed["poses"] == len(study.fit_index)
+    study.prediction = closed
+    assert "Over the 32 fitted poses (the operating workspace" in report.format_report(study)
+
+
+def test_a_narrow_campaign_is_warned_of(geometry, truth, noise, plan):
+    """40 poses in the ±8 cm, ±8° operating box: all 42 'identifiable' yet their standard
+    deviations ~0.7 mm, 70x the tracker's 10 µm: a warning line (summary and report.md);
+    none for 30 planned poses (6x)."""
+    rng = np.random.default_rng(0)
+    P = geometry.home_position + rng.uniform(-0.08, 0.08, (40, 3))
+    Q = rpy_quaternion(*rng.uniform(-np.deg2rad(8), np.deg2rad(8), (40, 3)).T)
+    m = calibration.simulate_measurements(truth, P, Q, noise=noise, rng=np.random.default_rng(7))
+    study = report.run_study(geometry, m, noise=noise)
+    assert study.result.identifiability.rank == 42
+    warning = report.weak_span_warning(study.result)
+    assert warning is not None and warning.startswith(
+        "warning: the predicted parameter standard deviations are ")
+    assert warning.endswith("x the stated measurement noise (10 µm): the poses span too "
+                            "little: `gsp-drake calibrate plan`")
+    assert warning in report.summary_text(study, "out").splitlines()
+    assert f"**{warning}**" in report.format_report(study)
+    m = calibration.simulate_measurements(truth, plan.positions, plan.quaternions, noise=noise,
+                                          rng=np.random.default_rng(7))
+    assert report.weak_span_warning(report.run_study(geometry, m, noise=noise).result) is None
+
+
+# The fit before it was made faster (the Levenberg-Marquardt of commit 76138ee, 25
+# iterations): θ - θ_nominal (µm) on the seeded study of
+# test_the_fit_agrees_with_the_previous_one.
+PREVIOUS_CHANGE_UM = [
+    -621.1188689571045, 1759.8830428604551, -407.4669464383539, -1097.6104164729245,
+    -885.7947397543642, 888.4966340498501, -2278.4210433281346, 2045.294896765748,
+    -743.0533079972879, 127.11678085224922, -852.9829408622791, -66.29540462571582,
+    1991.6958847377946, -367.6249461088024, 1302.0294901079365, -504.1118915757314,
+    514.7000328737897, 1869.3021980787928, 876.5946396298851, 256.4557275481833,
+    -301.4205768453529, -2009.337324157895, 1128.548873850832, 460.1346076327762,
+    -906.596324845299, -1358.5356968799367, 1892.8904145305935, -1193.3090434051692,
+    -733.6068114072169, 1067.9201219712108, -885.0633947361118, 112.08995994022031,
+    -1450.597985402202, 597.2734962319757, 554.4117589579718, -823.7563588868735,
+    -2204.4068319265198, 918.3444223868321, 1074.463186464647, 410.4543984186082,
+    1747.730159592519, -823.4976093470818]
+
+
+def test_the_fit_agrees_with_the_previous_one(geometry, truth, noise):
+    """The faster fit (the rotations formed once, one batched SVD, the subspace alone between
+    passes, a stop once a step promises < 1e-13 of the cost) gives the previous fit's
+    parameters to 1e-10 m (1e-5 of their standard deviations), in far fewer iterations."""
+    rng = np.random.default_rng(5)
+    P = geometry.home_position + rng.uniform(-0.1, 0.1, (30, 3))
+    Q = rpy_quaternion(*rng.uniform(-0.2, 0.2, (30, 3)).T)
+    m = calibration.simulate_measurements(truth, P, Q, noise=noise, rng=np.random.default_rng(7))
+    result = calibration.calibrate(geometry, m, noise=noise)
+    assert result.converged and result.iterations <= 10
+    np.testing.assert_allclose(result.change * 1e6, PREVIOUS_CHANGE_UM, rtol=0, atol=1e-4)
+    assert result.standard_deviations.min() > 1e-5

@@ -185,3 +185,141 @@ def test_version_and_a_light_package_import(capsys):
     probe = ("import sys, gsp_drake; assert 'pydrake' not in sys.modules; "
              "from gsp_drake import LegController; assert 'pydrake' in sys.modules")
     subprocess.run([sys.executable, "-c", probe], check=True)
+
+
+def test_a_new_geometry_s_training_says_so_on_stderr(tmp_path, capsys, monkeypatch):
+    """The closed loop's estimator trains the FK guess of a geometry it has none for (~40 s
+    at the default size; 60 poses here) and says so, once: the cached one is silent."""
+    import dataclasses
+
+    from gsp_drake.kinematics import initializers
+    from gsp_drake.stack.estimator import FkEstimator
+
+    real = initializers.SvrInitializer.train.__func__
+
+    def quick(cls, geometry, workspace=None, parameters=None, seed=0):
+        return real(cls, geometry, workspace, initializers.SvrParameters(samples=60), seed)
+
+    monkeypatch.setattr(initializers.SvrInitializer, "train", classmethod(quick))
+    monkeypatch.setenv("GSP_DRAKE_CACHE", str(tmp_path))
+    table1 = GspGeometry.default()
+    moved = dataclasses.replace(table1, home_position=table1.home_position + [0.0, 0.0, 1e-3])
+    assert moved.fingerprint() != table1.fingerprint()
+    FkEstimator(moved, period=1e-3)
+    err = capsys.readouterr().err
+    assert "gsp-drake: training the FK guess (svr) for this geometry" in err, err
+    assert "~40 s, cached after in" in err and "trained the FK guess (svr) in" in err
+    assert len(list(tmp_path.glob("svr-*.npz"))) == 1
+    FkEstimator(moved, period=1e-3)
+    assert "training" not in capsys.readouterr().err
+
+
+def test_reproduce_says_what_it_does_before_the_first_compile(tmp_path, capsys, monkeypatch):
+    from gsp_drake.paper import cases
+
+    def interrupted(scenario, controller, **options):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cases, "run_scenario", interrupted)
+    assert main(["reproduce", "--out", str(tmp_path)]) == 130
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith(f"reproducing the paper into {tmp_path}: Cases 1-3"), first
+    assert "compiles the numba kernels first (~20 s, cached after)" in first
+
+
+def _parsers(parser, path):
+    """(the command's words, its parser) for gsp-drake and every sub-command under it."""
+    import argparse
+
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _parsers(sub, [*path, name])
+
+
+def _lacking(parser):
+    """What the parser's options lack: a help, or (an option taking a value that is not
+    required) its default in that help."""
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, (argparse._HelpAction, argparse._VersionAction,
+                               argparse._SubParsersAction)):
+            continue
+        name = max(action.option_strings, key=len) if action.option_strings else action.dest
+        if not action.help:
+            yield f"{name}: no help"
+        elif action.option_strings and action.nargs != 0 and not action.required \
+                and "default" not in action.help:
+            yield f"{name}: no default in its help"
+
+
+def _commands():
+    from gsp_drake.cli import COMMANDS
+
+    return [command.__name__.rsplit(".", 1)[-1].replace("_", "-") for command in COMMANDS]
+
+
+@pytest.mark.parametrize("command", _commands())
+def test_every_command_has_a_description_and_every_option_its_help_and_default(command):
+    from gsp_drake.cli import build_parser
+
+    found = [(path, parser) for path, parser in _parsers(build_parser(), ["gsp-drake"])
+             if path[1:2] == [command]]
+    assert found, command
+    lacking = []
+    for path, parser in found:
+        if not (parser.description or "").strip():
+            lacking.append(f"{' '.join(path)}: no description")
+        lacking += [f"{' '.join(path)} {what}" for what in _lacking(parser)]
+    assert not lacking, "\n".join(lacking)
+
+
+def test_a_command_s_description_is_its_one_line_help():
+    from gsp_drake.cli import build_parser
+
+    described = {" ".join(path): parser.description
+                 for path, parser in _parsers(build_parser(), ["gsp-drake"])}
+    assert len(described) >= 17  # gsp-drake, its 13 commands and calibrate's three
+    assert described["gsp-drake simulate"] == "Run one scenario with one controller."
+    assert described["gsp-drake calibrate plan"].startswith("Plan N reachable poses")
+    assert all("\n" not in text for text in described.values())
+
+
+def test_the_check_of_helps_sees_a_missing_default():
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", default="results", help="the folder")
+    parser.add_argument("--flag", action="store_true", help="a switch")
+    parser.add_argument("--name", required=True, help="a name")
+    parser.add_argument("--bare")
+    assert list(_lacking(parser)) == ["--out: no default in its help", "--bare: no help"]
+
+
+def test_a_bare_gsp_drake_prints_its_usage(capsys):
+    assert main([]) == 2
+    printed = capsys.readouterr().out
+    assert printed.startswith("usage: gsp-drake") and "simulate" in printed
+    assert "Run 'gsp-drake COMMAND --help'" in printed
+
+
+def test_simulate_without_a_controller_runs_the_proposed_one_briefly(tmp_path, capsys):
+    overlay = "duration: 0.05"
+    assert main(["simulate", "--scenario", "complex_trajectory", "--scenario-text", overlay,
+                 "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert ("simulating complex_trajectory with finite_time_smc (the paper's proposed "
+            "controller: the scenario names none)") in printed
+    assert len(printed.splitlines()) < 15 and "{" not in printed, printed
+    assert "status ok" in printed and "average tracking error" in printed
+    stem = tmp_path / "complex_trajectory_finite_time_smc"
+    assert f"wrote {stem}.json, {stem}.npz, {stem}.png" in printed
+    assert main(["simulate", "--scenario", "complex_trajectory", "--scenario-text", overlay,
+                 "--controller", "pd", "--verbose", "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert "simulating complex_trajectory with pd (0.05 s)" in printed
+    start, end = printed.index("{"), printed.rindex("}") + 1
+    metrics = json.loads(printed[start:end])
+    assert metrics == json.loads((tmp_path / "complex_trajectory_pd.json").read_text())

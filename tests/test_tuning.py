@@ -246,3 +246,51 @@ def test_an_infeasible_constraint_writes_no_best_and_says_so(client, tmp_path):
     (kept,) = out.glob("previous-*")
     assert (kept / "tune.db").exists() and (kept / "trials.csv").exists()
     assert read_parameters_file(out / "best.yaml")[0] == "pd"
+
+
+def _history_study(feasible_values, infeasible_values):
+    """An in-memory study of COMPLETE trials (the feasible first, then the infeasible)."""
+    study = optuna.create_study()
+    distribution = optuna.distributions.FloatDistribution(1.0, 10.0)
+    for value, feasible in [*((v, True) for v in feasible_values),
+                            *((v, False) for v in infeasible_values)]:
+        study.add_trial(optuna.trial.create_trial(
+            params={"kp": 2.0}, distributions={"kp": distribution}, value=value,
+            user_attrs={"feasible": feasible}))
+    return study
+
+
+def _drawn(figure):
+    (ax,) = figure.axes
+    legend = ax.get_legend()
+    texts = [t.get_text() for t in legend.get_texts()] if legend else []
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    return ax, texts, lines
+
+
+@pytest.mark.parametrize("kind", ["all infeasible", "mixed"])
+def test_the_history_plot_marks_infeasible_trials_and_draws_the_best_only_if_feasible(kind):
+    import matplotlib.pyplot as plt
+
+    from gsp_drake.scoring.outputs import history_figure
+
+    feasible = [] if kind == "all infeasible" else [3.0, 2.0]
+    study = _history_study(feasible, [5.0, 1.0, 4.0])
+    figure = history_figure(study, controller="pd", target="objective (1·case2_error_m)")
+    ax, texts, lines = _drawn(figure)
+    assert "infeasible" in texts
+    crosses = lines["infeasible"]
+    assert crosses.get_marker() == "x" and crosses.get_linestyle() == "None"
+    assert list(crosses.get_ydata()) == [5.0, 1.0, 4.0]
+    if kind == "all infeasible":
+        assert texts == ["infeasible"]  # no "best" line, no feasible dots
+        assert "no feasible trial among 3" in ax.get_title()
+    else:
+        assert texts == ["feasible trial", "infeasible", "best feasible value"]
+        dots = lines["feasible trial"]
+        assert dots.get_marker() == "o" and dots.get_marker() != crosses.get_marker()
+        # The best line is the feasible trials' running minimum: the infeasible 1.0 is not it.
+        best = np.asarray(lines["best feasible value"].get_ydata(), dtype=float)
+        assert list(best) == [3.0, 2.0, 2.0, 2.0, 2.0]
+        assert "no feasible" not in ax.get_title()
+    plt.close(figure)

@@ -22,13 +22,16 @@ READING_COLUMNS = tuple(f"r{i}" for i in range(1, 7))
 MEASUREMENT_COLUMNS = POSE_COLUMNS + READING_COLUMNS
 MAX_CSV_BYTES = 100 * 1024 ** 2
 MAX_POSES = 20_000  # in a measurement or poses file: a 120 000 x 42 Jacobian, 40 MB
+
+
 def _read_csv(path: str | Path, what: str, required: Sequence[str],
               allowed: Sequence[str]) -> dict[str, np.ndarray]:
     """The rows of a CSV whose header holds every ``required`` column and only ``allowed``
     ones, as a dict of float arrays; ValueError naming the file, row and column of anything
     else (a missing column, a non-number, NaN or inf, a ragged row)."""
     path = Path(path)
-    text = files.read_input_text(path, what, MAX_CSV_BYTES)
+    # A UTF-8 byte-order mark (Excel's "CSV UTF-8") is no part of the first column's name.
+    text = files.read_input_text(path, what, MAX_CSV_BYTES).removeprefix("\ufeff")
     reader = csv.reader(io.StringIO(text))
     try:
         header = [name.strip() for name in next(reader)]
@@ -37,6 +40,7 @@ def _read_csv(path: str | Path, what: str, required: Sequence[str],
                          f"{','.join(required)}") from None
     except csv.Error as error:
         raise ValueError(f"{what} {path}: malformed CSV ({error})") from None
+    _check_separator(header, path, what)
     problem = files.csv_header_problem(header, required=required, allowed=allowed)
     if problem is not None:
         name = problem.names[0]
@@ -76,8 +80,23 @@ def _read_csv(path: str | Path, what: str, required: Sequence[str],
     return {name: table[:, header.index(name)] for name in header}
 
 
+def _check_separator(header: list[str], path: Path, what: str) -> None:
+    """Refuses a header that is one column holding ``;``, tab or ``|`` separated names (a
+    spreadsheet's export with another separator, often with comma decimals)."""
+    if len(header) != 1:
+        return
+    for separator, name in ((";", "';'"), ("\t", "tabs"), ("|", "'|'")):
+        if separator in header[0]:
+            raise ValueError(
+                f"{what} {path}: the header is one column, {shorten(header[0], 40)!r}, "
+                f"separated by {name}: the file must be comma-separated, with decimal points "
+                "(a spreadsheet: export as CSV with ',' between values and '.' in numbers)")
+
+
 def _unit_quaternions(columns: dict[str, np.ndarray], what: str,
                       path: str | Path) -> np.ndarray:
+    """The quaternion columns (K, 4), normalised; ValueError naming the line of one whose
+    norm is not 1 within ``QUATERNION_NORM_TOLERANCE``."""
     q = np.column_stack([columns[name] for name in ("qw", "qx", "qy", "qz")])
     norm = np.linalg.norm(q, axis=1)
     bad = np.flatnonzero(np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE)
@@ -109,6 +128,7 @@ def read_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _csv_text(header: Sequence[str], rows: np.ndarray) -> str:
+    """The CSV text of ``rows`` under ``header``, each value as repr (round-trips exactly)."""
     lines = [",".join(header)]
     lines += [",".join(repr(float(v)) for v in row) for row in rows]
     return "\n".join(lines) + "\n"

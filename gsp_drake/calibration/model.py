@@ -46,6 +46,7 @@ over N reachable poses (a D-optimal design: for fixed N, O1 grows with det(JᵀJ
 start and Fedorov exchanges over candidates drawn from the workspace.
 """
 
+import contextlib
 import dataclasses
 from typing import Any
 
@@ -79,6 +80,12 @@ MIN_POSES = PARAMETERS_PER_LEG + 1
 RELATIVE_SINGULAR_TOLERANCE = 1e-4
 # LM stops when a step moves no parameter by more than this (m).
 STEP_TOLERANCE = 1e-13
+# ... or when the step promises to lower the cost by less than this fraction of it: with
+# whitened residuals (cost ~ their count) such a step moves θ by ~1e-6 of its standard
+# deviation, and the cost's round-off (~1e-15 of it) no longer tells it: without this test LM
+# raises its damping ~10 times over such steps before the step test ends it (a 30-pose fit
+# made 18 iterations instead of 6, its second pass ending with 9 rejected 1e-11 m steps).
+REDUCTION_TOLERANCE = 1e-13
 
 
 def parameter_names() -> list[str]:
@@ -143,14 +150,22 @@ class Measurements:
                             self.readings[index], self.times[index])
 
 
+def _leg_kinematics_at(theta: ArrayLike, positions: np.ndarray, R: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Lengths (K, 6) and the leg Jacobian J (K, 6, 6) under θ at the poses (positions (K, 3),
+    rotation matrices R (K, 3, 3) already formed: the fit reuses them at every step)."""
+    a, b, _ = _unpack(theta)
+    arms = np.einsum("kij,nj->kni", R, b)
+    J, lengths = leg_jacobians(positions, arms, a)
+    return lengths, J
+
+
 def _leg_kinematics(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """R (K, 3, 3), lengths (K, 6) and the leg Jacobian J (K, 6, 6) under θ (its first three
     columns are the unit legs u)."""
-    a, b, _ = _unpack(theta)
     R = rotation_matrix(np.asarray(quaternions, float).reshape(-1, 4))
-    arms = np.einsum("kij,nj->kni", R, b)
-    J, lengths = leg_jacobians(np.asarray(positions, float).reshape(-1, 3), arms, a)
+    lengths, J = _leg_kinematics_at(theta, np.asarray(positions, float).reshape(-1, 3), R)
     return R, lengths, J
 
 
@@ -171,14 +186,29 @@ def identification_jacobian(theta: ArrayLike, positions: ArrayLike, quaternions:
                            ) -> np.ndarray:
     """∂e/∂θ (K, 6, 42): row (k, i) is -u_ikᵀ, (R_kᵀ u_ik)ᵀ, -1 in leg i's 7 columns."""
     R, _, J = _leg_kinematics(theta, positions, quaternions)
-    u = J[..., :3]
-    count = len(u)
+    return _jacobian_of(R, J)
+
+
+def _jacobian_of(R: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """``identification_jacobian`` (K, 6, 42) from the poses' R (K, 3, 3) and the leg
+    Jacobian J (K, 6, 6) there."""
+    rows = _leg_rows_of(R, J)
+    count = len(rows)
     G = np.zeros((count, 6, 6, PARAMETERS_PER_LEG))
     legs = np.arange(6)
-    G[:, legs, legs, :3] = -u
-    G[:, legs, legs, 3:6] = np.einsum("kji,knj->kni", R, u)
-    G[:, legs, legs, 6] = -1.0
+    G[:, legs, legs] = rows
     return G.reshape(count, 6, PARAMETER_COUNT)
+
+
+def _leg_rows_of(R: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """The nonzero entries (K, 6, 7) of the identification Jacobian: per pose and leg i,
+    -u_ikᵀ, (R_kᵀ u_ik)ᵀ, -1 (its entries in leg i's 7 columns)."""
+    u = J[..., :3]
+    rows = np.empty(u.shape[:2] + (PARAMETERS_PER_LEG,))
+    rows[..., :3] = -u
+    rows[..., 3:6] = np.einsum("kji,knj->kni", R, u)
+    rows[..., 6] = -1.0
+    return rows
 
 
 def pose_jacobian(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike) -> np.ndarray:
@@ -219,7 +249,10 @@ class NoiseModel:
                              ) -> np.ndarray:
         """Σ_k (K, 6, 6) of each pose's six residuals. Without reading errors, a floor of
         (1e-6 position_std)² on the readings keeps Σ_k invertible at a singular pose."""
-        J = pose_jacobian(theta, positions, quaternions)
+        return self._covariances_of(pose_jacobian(theta, positions, quaternions))
+
+    def _covariances_of(self, J: np.ndarray) -> np.ndarray:
+        """``residual_covariances`` from the pose Jacobian J (K, 6, 6)."""
         S = np.concatenate([np.full(3, self.position_std ** 2),
                             np.full(3, self.orientation_std ** 2)])
         reading = max(self.reading_std, 1e-6 * self.position_std)
@@ -228,8 +261,11 @@ class NoiseModel:
     def whitening(self, theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike
                  ) -> np.ndarray:
         """W_k (K, 6, 6) = L_k⁻¹ with Σ_k = L_k L_kᵀ: W_k e_k has unit covariance."""
-        L = np.linalg.cholesky(self.residual_covariances(theta, positions, quaternions))
-        return np.linalg.inv(L)
+        return self._whitening_of(pose_jacobian(theta, positions, quaternions))
+
+    def _whitening_of(self, J: np.ndarray) -> np.ndarray:
+        """``whitening`` from the pose Jacobian J (K, 6, 6)."""
+        return np.linalg.inv(np.linalg.cholesky(self._covariances_of(J)))
 
     def perturb(self, positions: ArrayLike, quaternions: ArrayLike, readings: ArrayLike,
                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -303,21 +339,27 @@ def _mean_rotation(quaternions: ArrayLike) -> np.ndarray:
     return rotation_matrix(vectors[:, -1])
 
 
-def _leg_frames(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLike) -> list[np.ndarray]:
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors, as ``np.cross`` forms it (ten times faster on one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _leg_frames(u: np.ndarray, quaternions: ArrayLike) -> list[np.ndarray]:
     """Per leg, the 7 x 7 orthogonal map from (a_i, b_i, δ_i) to leg-aligned coordinates:
     base point along / across (horizontal) / across (vertical plane) the leg's mean direction
-    in B, the same for the platform point in P (at the poses' mean orientation), the offset."""
-    u = _leg_kinematics(theta, positions, quaternions)[2][..., :3]
+    (of the unit legs u (K, 6, 3)) in B, the same for the platform point in P (at the poses'
+    mean orientation), the offset."""
     mean_rotation = _mean_rotation(quaternions)
     frames = []
     for i in range(6):
         along = u[:, i].mean(axis=0)
         along /= np.linalg.norm(along)
-        horizontal = np.cross(along, [0.0, 0.0, 1.0])
+        horizontal = _cross(along, np.array([0.0, 0.0, 1.0]))
         if np.linalg.norm(horizontal) < 1e-6:
-            horizontal = np.cross(along, [1.0, 0.0, 0.0])
+            horizontal = _cross(along, np.array([1.0, 0.0, 0.0]))
         horizontal /= np.linalg.norm(horizontal)
-        E = np.array([along, horizontal, np.cross(along, horizontal)])
+        E = np.array([along, horizontal, _cross(along, horizontal)])
         T = np.zeros((7, 7))
         T[:3, :3] = E
         T[3:6, 3:6] = E @ mean_rotation  # rows R̄ᵀ e: the same directions in P
@@ -373,23 +415,14 @@ def identifiability(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLi
     least-determined identifiable ones, the condition numbers and O1."""
     if not 0 < tolerance < 1:
         raise ValueError(f"tolerance must be in (0, 1), got {tolerance}")
-    G = identification_jacobian(theta, positions, quaternions)
+    R, _, J = _leg_kinematics(theta, positions, quaternions)
+    G = _jacobian_of(R, J)
     count = len(G)
-    values, vectors = [], []
-    for i in range(6):
-        block = G[:, i, PARAMETERS_PER_LEG * i:PARAMETERS_PER_LEG * (i + 1)]
-        _, s, Vt = np.linalg.svd(block, full_matrices=True)
-        s = np.concatenate([s, np.zeros(PARAMETERS_PER_LEG - len(s))])
-        values.append(s)
-        vectors.append(Vt.T)
-    largest = max(float(s.max()) for s in values)
-    frames = _leg_frames(theta, positions, quaternions)
-    basis, null, candidates = [], [], []
+    values, vectors, largest = _leg_svds(G)
+    frames = _leg_frames(J[..., :3], quaternions)
+    null, candidates = [], []
     for i in range(6):
         keep = values[i] >= tolerance * largest
-        embedded = np.zeros((PARAMETER_COUNT, PARAMETERS_PER_LEG))
-        embedded[PARAMETERS_PER_LEG * i:PARAMETERS_PER_LEG * (i + 1)] = vectors[i]
-        basis.append(embedded[:, keep])
         for j in np.flatnonzero(keep):
             candidates.append((values[i][j] / largest, i, vectors[i][:, j]))
         if (~keep).any():
@@ -418,8 +451,36 @@ def identifiability(theta: ArrayLike, positions: ArrayLike, quaternions: ArrayLi
         singular_values=s, condition_number=condition,
         identifiable_condition_number=float(kept[0] / kept[-1]),
         observability_index=observability_index(s, count),
-        identifiable_basis=np.column_stack(basis), unidentifiable=null, weakest=weak,
-        tolerance=float(tolerance))
+        identifiable_basis=_identifiable_basis(values, vectors, largest, tolerance),
+        unidentifiable=null, weakest=weak, tolerance=float(tolerance))
+
+
+def _leg_svds(G: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], float]:
+    """Per leg, the singular values (7,) (zeros appended below 7 poses) and right singular
+    vectors (7, 7) of its block of the identification Jacobian G (K, 6, 42), and the largest
+    singular value of all."""
+    blocks = np.stack([G[:, i, PARAMETERS_PER_LEG * i:PARAMETERS_PER_LEG * (i + 1)]
+                       for i in range(6)])
+    # One batched SVD (the same LAPACK call per block); U (K, K) is formed only when fewer
+    # than 7 poses leave Vt short without it.
+    _, s, Vt = np.linalg.svd(blocks, full_matrices=len(G) < PARAMETERS_PER_LEG)
+    padding = np.zeros(PARAMETERS_PER_LEG - s.shape[1])
+    values = [np.concatenate([s[i], padding]) for i in range(6)]
+    vectors = [Vt[i].T for i in range(6)]
+    return values, vectors, max(float(v.max()) for v in values)
+
+
+def _identifiable_basis(values: list[np.ndarray], vectors: list[np.ndarray], largest: float,
+                        tolerance: float) -> np.ndarray:
+    """The orthonormal basis (42, r) of the directions whose singular value (``_leg_svds``) is
+    at least ``tolerance`` times the largest."""
+    basis = []
+    for i in range(6):
+        keep = values[i] >= tolerance * largest
+        embedded = np.zeros((PARAMETER_COUNT, PARAMETERS_PER_LEG))
+        embedded[PARAMETERS_PER_LEG * i:PARAMETERS_PER_LEG * (i + 1)] = vectors[i]
+        basis.append(embedded[:, keep])
+    return np.column_stack(basis)
 
 
 def orientation_spread(quaternions: ArrayLike) -> float:
@@ -461,36 +522,39 @@ class Calibration:
         return self.theta - self.nominal
 
 
-def _whitened(theta: ArrayLike, measurements: Measurements, noise: NoiseModel | None
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Whitened residuals (6K,) and Jacobian (6K, 42) at θ."""
-    e = residuals(theta, measurements)
-    G = identification_jacobian(theta, measurements.positions, measurements.quaternions)
-    if noise is not None:
-        W = noise.whitening(theta, measurements.positions, measurements.quaternions)
-        e = np.einsum("kij,kj->ki", W, e)
-        G = np.einsum("kij,kjp->kip", W, G)
-    return e.ravel(), G.reshape(-1, PARAMETER_COUNT)
+def _evaluate(theta: np.ndarray, measurements: Measurements, R: np.ndarray,
+              W: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals (6K,) and identification Jacobian (6K, 42) at θ, whitened by W (K, 6, 6)
+    if given: what ``residuals`` and ``identification_jacobian`` give, from one leg
+    kinematics at the poses' rotation matrices R (K, 3, 3), formed once per fit."""
+    lengths, J = _leg_kinematics_at(theta, measurements.positions, R)
+    e = lengths - _unpack(theta)[2] - measurements.readings
+    if W is None:
+        return e.ravel(), _jacobian_of(R, J).reshape(-1, PARAMETER_COUNT)
+    # W_k G_k, G_k block diagonal: column block i is W_k's column i times leg i's row (the
+    # products einsum would form, without its sums of exact zeros).
+    G = W[:, :, :, None] * _leg_rows_of(R, J)[:, None, :, :]
+    return np.einsum("kij,kj->ki", W, e).ravel(), G.reshape(-1, PARAMETER_COUNT)
+
+
+def _whitening_at(theta: np.ndarray, measurements: Measurements, R: np.ndarray,
+                  noise: NoiseModel | None) -> np.ndarray | None:
+    """``noise.whitening`` at θ (None without a noise model)."""
+    if noise is None:
+        return None
+    return noise._whitening_of(_leg_kinematics_at(theta, measurements.positions, R)[1])
 
 
 def _levenberg_marquardt(theta0: np.ndarray, start: np.ndarray, basis: np.ndarray,
-                         measurements: Measurements, noise: NoiseModel | None,
-                         weights_at: np.ndarray, max_iterations: int
-                        ) -> tuple[np.ndarray, int, bool]:
-    """Minimises the whitened residuals over θ = θ0 + basis z (Marquardt's scaled damping,
-    Nielsen's update), from ``start`` projected on the subspace; the whitening is held at
-    ``weights_at``. Returns (θ, iterations, converged)."""
-    W = None if noise is None else noise.whitening(weights_at, measurements.positions,
-                                                   measurements.quaternions)
-
+                         measurements: Measurements, R: np.ndarray, W: np.ndarray | None,
+                         max_iterations: int) -> tuple[np.ndarray, int, bool]:
+    """Minimises the residuals whitened by W over θ = θ0 + basis z (Marquardt's scaled
+    damping, Nielsen's update), from ``start`` projected on the subspace (R: the poses'
+    rotation matrices). Returns (θ, iterations, converged)."""
     def evaluate(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         theta = theta0 + basis @ z
-        e = residuals(theta, measurements)
-        G = identification_jacobian(theta, measurements.positions, measurements.quaternions)
-        if W is not None:
-            e = np.einsum("kij,kj->ki", W, e)
-            G = np.einsum("kij,kjp->kip", W, G)
-        return theta, e.ravel(), G.reshape(-1, PARAMETER_COUNT) @ basis
+        e, G = _evaluate(theta, measurements, R, W)
+        return theta, e, G @ basis
 
     z = basis.T @ (start - theta0)
     theta, r, J = evaluate(z)
@@ -505,9 +569,14 @@ def _levenberg_marquardt(theta0: np.ndarray, start: np.ndarray, basis: np.ndarra
         move = basis @ step
         if np.max(np.abs(move)) <= STEP_TOLERANCE:
             return theta, iteration, True
+        moved = J @ step
+        # The reduction the step promises, without cost - |r + J step|²'s cancellation.
+        promised = -float(2.0 * (r @ moved) + moved @ moved)
+        if promised <= REDUCTION_TOLERANCE * cost:
+            return theta, iteration, True
         new_theta, new_r, new_J = evaluate(z + step)
         new_cost = float(new_r @ new_r)
-        predicted = cost - float(np.sum((r + J @ step) ** 2))
+        predicted = cost - float(np.sum((r + moved) ** 2))
         if new_cost < cost and predicted > 0:
             ratio = (cost - new_cost) / predicted
             z, theta, r, J, cost = z + step, new_theta, new_r, new_J, new_cost
@@ -522,6 +591,31 @@ def _levenberg_marquardt(theta0: np.ndarray, start: np.ndarray, basis: np.ndarra
     return theta, max_iterations, False
 
 
+def _basis_at(theta: np.ndarray, positions: np.ndarray, R: np.ndarray,
+              tolerance: float) -> np.ndarray:
+    """``identifiability(...).identifiable_basis`` without naming the directions (the fit's
+    passes need the subspace only); R the poses' rotation matrices."""
+    J = _leg_kinematics_at(theta, positions, R)[1]
+    values, vectors, largest = _leg_svds(_jacobian_of(R, J))
+    return _identifiable_basis(values, vectors, largest, tolerance)
+
+
+_blas: Any = None  # threadpoolctl's controller, made on the first fit
+
+
+def _one_blas_thread() -> contextlib.AbstractContextManager[Any]:
+    """BLAS limited to one thread: the fit's products are small (6K x 42), and a threaded one
+    waits for every thread, so on a busy host (a core taken by another process) a 50-pose fit
+    took 48 ms instead of 4.5 (the results are the same: threads split the output, not the
+    sums). threadpoolctl comes with scikit-learn."""
+    global _blas
+    if _blas is None:
+        from threadpoolctl import ThreadpoolController  # type: ignore[import-untyped]
+
+        _blas = ThreadpoolController()
+    return _blas.limit(limits=1, user_api="blas")
+
+
 def calibrate(nominal: GspGeometry, measurements: Measurements, *,
               noise: NoiseModel | None = None, tolerance: float = RELATIVE_SINGULAR_TOLERANCE,
               max_iterations: int = 100) -> Calibration:
@@ -529,25 +623,34 @@ def calibrate(nominal: GspGeometry, measurements: Measurements, *,
     Levenberg-Marquardt on the (whitened) residuals in the identifiable subspace (found at
     the nominal, then again at the solution with the whitening there), the unidentifiable
     directions left at nominal. ``noise`` None weighs every residual alike."""
+    with _one_blas_thread():
+        return _calibrate(nominal, measurements, noise, tolerance, max_iterations)
+
+
+def _calibrate(nominal: GspGeometry, measurements: Measurements, noise: NoiseModel | None,
+               tolerance: float, max_iterations: int) -> Calibration:
+    """``calibrate``'s work."""
     if len(measurements) < MIN_POSES:
         raise ValueError(f"{len(measurements)} poses cannot calibrate 7 parameters per leg "
                          f"with residuals to spare: at least {MIN_POSES} are needed")
     theta0 = parameters_of(nominal)
     P, Q = measurements.positions, measurements.quaternions
+    R = rotation_matrix(Q)
     theta, total, converged = theta0, 0, False
-    found = identifiability(theta, P, Q, tolerance=tolerance)
+    basis = _basis_at(theta, P, R, tolerance)
     for fit in range(4):
         # Pass 1 with the subspace and whitening at the nominal, pass 2 with those at its
         # solution (which move it by ~1e-6 of the change); more only if the rank changed.
         theta, iterations, converged = _levenberg_marquardt(
-            theta0, theta, found.identifiable_basis, measurements, noise, theta,
+            theta0, theta, basis, measurements, R, _whitening_at(theta, measurements, R, noise),
             max_iterations)
         total += iterations
-        fitted_rank = found.rank
-        found = identifiability(theta, P, Q, tolerance=tolerance)
-        if fit >= 1 and found.rank == fitted_rank:
+        fitted_rank = basis.shape[1]
+        basis = _basis_at(theta, P, R, tolerance)
+        if fit >= 1 and basis.shape[1] == fitted_rank:
             break
-    r, J = _whitened(theta, measurements, noise)
+    found = identifiability(theta, P, Q, tolerance=tolerance)  # its basis is ``basis``
+    r, J = _evaluate(theta, measurements, R, _whitening_at(theta, measurements, R, noise))
     V = found.identifiable_basis
     Jr = J @ V
     information_inverse = np.linalg.inv(Jr.T @ Jr)  # r x r, condition ~1e5 at the worst
@@ -567,8 +670,9 @@ def calibrate(nominal: GspGeometry, measurements: Measurements, *,
         nominal=theta0, theta=theta, geometry=identified,
         covariance=covariance, standard_deviations=standard, variance_factor=variance,
         degrees_of_freedom=freedom, identifiability=found,
-        residuals_before=residuals(theta0, measurements),
-        residuals_after=residuals(theta, measurements), iterations=total,
+        residuals_before=_evaluate(theta0, measurements, R, None)[0].reshape(-1, 6),
+        residuals_after=_evaluate(theta, measurements, R, None)[0].reshape(-1, 6),
+        iterations=total,
         converged=converged, noise=noise)
 
 

@@ -32,6 +32,7 @@ from gsp_drake.calibration.files import (
 )
 from gsp_drake.errors import RunFailedError, refusing, shorten
 from gsp_drake.geometry import GspGeometry
+from gsp_drake.kinematics.rotations import rotation_angle_between
 from gsp_drake.kinematics.workspace import Workspace, sample_poses
 
 # Bounds that keep a command to seconds and megabytes (a 30-pose calibration is the use).
@@ -47,8 +48,20 @@ MAX_NOMINAL_RESIDUAL = 0.05
 # The predicted pose error is evaluated over this many poses of the operating workspace.
 PREDICTION_POSES = 500
 MIN_FIT_POSES = calibration.MIN_POSES
-
-
+# Fewer distinct poses than this are refused (and ``calibrate plan`` plans at least this many):
+# 7 parameters per leg need MIN_FIT_POSES fitted poses, and a 20 % hold-out of 10 leaves 8.
+MIN_DISTINCT_POSES = 10
+# Two poses closer than both of these are one pose measured twice (repeated measurements of a
+# pose differ by the instrument's noise, ~10 µm and ~20 µrad; planned poses by centimetres and
+# degrees): a repeat tells the fit nothing new, and held out it would validate on a copy.
+SAME_POSE_POSITION = 1e-3  # m
+SAME_POSE_ORIENTATION = 1e-3  # rad
+# A warning when a parameter's predicted standard deviation exceeds this many times the stated
+# measurement noise: the poses span too little of the workspace to tell the parameters apart.
+WEAK_SPAN_FACTOR = 10.0
+# The largest build errors ``calibrate simulate --build-errors`` draws (m): a built platform
+# differs from its drawing by millimetres.
+MAX_BUILD_ERROR = 0.01
 
 
 # ---------------------------------------------------------------------------- checks
@@ -62,6 +75,25 @@ def check_measurements(measurements: calibration.Measurements, nominal: GspGeome
     orientation, or readings the nominal geometry misses by more than
     ``MAX_NOMINAL_RESIDUAL`` (units, leg order or frames)."""
     count = len(measurements)
+    repeats = repeated_poses(measurements)
+    distinct = count - len(np.unique(repeats[:, 0])) if len(repeats) else count
+    if distinct < MIN_DISTINCT_POSES:
+        raise ValueError(
+            f"{path}: {distinct} distinct poses (of {count} rows): at least "
+            f"{MIN_DISTINCT_POSES} are needed (42 parameters, 7 per leg, with residuals to "
+            f"spare and poses to hold out); poses within {SAME_POSE_POSITION * 1e3:g} mm and "
+            f"{SAME_POSE_ORIENTATION * 1e3:g} mrad count as one (gsp-drake calibrate plan)")
+    if len(repeats):
+        later, earlier = repeats[0]
+        gap = _pose_gap(measurements, later, earlier)
+        raise ValueError(
+            f"{path}: pose {later + 1} (t = {measurements.times[later]:g}) repeats pose "
+            f"{earlier + 1} (t = {measurements.times[earlier]:g}) ({gap}; "
+            f"{len(np.unique(repeats[:, 0]))} of the {count} rows repeat an earlier pose): "
+            f"give each pose once (within {SAME_POSE_POSITION * 1e3:g} mm and "
+            f"{SAME_POSE_ORIENTATION * 1e3:g} mrad it is the same pose; average repeated "
+            "readings first): a repeat adds no information and, held out, validates on a copy "
+            "of a fitted pose")
     held = holdout_count(count, holdout)
     fitted = count - held
     if fitted < MIN_FIT_POSES:
@@ -88,6 +120,35 @@ def check_measurements(measurements: calibration.Measurements, nominal: GspGeome
             f"({abs(residual[k, i]):.3g} m apart, more than the {MAX_NOMINAL_RESIDUAL:g} m a "
             "built platform can differ by): check units (m), the leg order, the frames and "
             "the nominal geometry's leg_reading_offsets")
+
+
+def repeated_poses(measurements: calibration.Measurements) -> np.ndarray:
+    """The pairs (later, earlier) (n, 2) of poses within ``SAME_POSE_POSITION`` and
+    ``SAME_POSE_ORIENTATION`` of each other, sorted (the first the earliest repeat)."""
+    from scipy.spatial import cKDTree
+
+    q = measurements.quaternions * np.where(measurements.quaternions[:, :1] < 0, -1.0, 1.0)
+    # Near a pose, the rotation angle is 2 |Δq|: scaled, both tolerances are 1 and the pairs
+    # within both lie within √2 (the exact test follows).
+    points = np.column_stack([measurements.positions / SAME_POSE_POSITION,
+                              2.0 * q / SAME_POSE_ORIENTATION])
+    pairs = np.array(sorted(cKDTree(points).query_pairs(np.sqrt(2.0))), int).reshape(-1, 2)
+    if not len(pairs):
+        return pairs
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.linalg.norm(measurements.positions[i] - measurements.positions[j], axis=1)
+    angle = rotation_angle_between(measurements.quaternions[i],
+                                               measurements.quaternions[j])
+    same = pairs[(gap < SAME_POSE_POSITION) & (angle < SAME_POSE_ORIENTATION)][:, ::-1]
+    return same[np.lexsort((same[:, 1], same[:, 0]))]
+
+
+def _pose_gap(measurements: calibration.Measurements, k: int, j: int) -> str:
+    """How far apart poses k and j are, in µm and µrad."""
+    gap = float(np.linalg.norm(measurements.positions[k] - measurements.positions[j]))
+    angle = float(rotation_angle_between(measurements.quaternions[k],
+                                                     measurements.quaternions[j]))
+    return f"{gap * 1e6:.1f} µm and {angle * 1e6:.1f} µrad apart"
 
 
 def holdout_count(count: int, holdout: float) -> int:
@@ -172,15 +233,35 @@ def validate(result: calibration.Calibration, nominal: GspGeometry,
     return out
 
 
+def prediction_workspace(geometry: GspGeometry) -> Workspace:
+    """The operating workspace ``Workspace()`` (where the initializers are trained), its
+    condition-number limit raised to twice the home pose's where home's exceeds half of it:
+    a platform whose home is near that limit (an accepted geometry: up to 1e4) keeps the
+    poses about home."""
+    workspace = Workspace()
+    return dataclasses.replace(workspace, max_condition=max(
+        workspace.max_condition, 2.0 * geometry.home_condition_number))
+
+
 def predict(result: calibration.Calibration, workspace: Workspace | None = None,
-            poses: int = PREDICTION_POSES, seed: int = 0) -> dict:
+            poses: int = PREDICTION_POSES, seed: int = 0,
+            measured: calibration.Measurements | None = None) -> dict:
     """The predicted pose error after calibration (standard deviation from the parameter
     covariance) and the nominal geometry's error (first order), over ``poses`` poses of the
-    operating ``workspace`` (default ``Workspace()``, where the initializers are trained)."""
-    workspace = workspace or Workspace()
-    P, Q = sample_poses(result.geometry, workspace, poses, np.random.default_rng(seed))
+    operating ``workspace`` (default ``prediction_workspace``). Where that workspace holds
+    no admissible pose of the platform (its legs beyond the stroke there), over the
+    ``measured`` poses instead (``"where"`` says which)."""
+    workspace = workspace or prediction_workspace(result.geometry)
+    try:
+        P, Q = sample_poses(result.geometry, workspace, poses, np.random.default_rng(seed))
+        where = "workspace"
+    except ValueError:
+        if measured is None:
+            raise
+        P, Q, poses, where = measured.positions, measured.quaternions, len(measured), \
+            "measured poses"
     errors = calibration.predicted_pose_errors(result, P, Q)
-    out = {"poses": poses, "workspace": dataclasses.asdict(workspace)}
+    out = {"poses": poses, "where": where, "workspace": dataclasses.asdict(workspace)}
     for key, values in errors.items():
         out[f"{key}_rms"] = _rms(values)
         out[f"{key}_max"] = _maximum(values)
@@ -195,13 +276,42 @@ def run_study(nominal: GspGeometry, measurements: calibration.Measurements, *,
     the held-out ones and predicts the pose error over the workspace."""
     start = time.perf_counter()
     fit, held = split(len(measurements), holdout, seed)
+    repeats = repeated_poses(measurements)
+    copies = repeats[np.isin(repeats[:, 0], held) != np.isin(repeats[:, 1], held)]
+    if len(copies):
+        k, j = copies[0]
+        raise ValueError(f"held-out pose {k + 1} repeats fitted pose {j + 1} "
+                         f"({_pose_gap(measurements, k, j)}): the held-out poses must be "
+                         "distinct from the fitted ones")
     result = calibration.calibrate(nominal, measurements.subset(fit), noise=noise,
                                    tolerance=tolerance)
     fitted = time.perf_counter()
     validation = validate(result, nominal, measurements.subset(held))
-    prediction = predict(result)
+    prediction = predict(result, measured=measurements.subset(fit))
     return CalibrationStudy(result, measurements, fit, held, validation, prediction,
                             fitted - start, time.perf_counter() - start)
+
+
+def weak_span_warning(result: calibration.Calibration) -> str | None:
+    """A warning line when the predicted parameter standard deviations (their RMS over the
+    42) exceed ``WEAK_SPAN_FACTOR`` times the stated measurement noise (the larger of the
+    instrument's position error and the readings'; without a noise model, the residuals'
+    RMS): the parameters count as identifiable, but their errors are the noise amplified.
+    None otherwise."""
+    if result.noise is not None:
+        noise = max(result.noise.position_std, result.noise.reading_std)
+        what = "the stated measurement noise"
+    else:
+        noise = float(np.sqrt(result.variance_factor))
+        what = "the residuals' RMS"
+    spread = _rms(result.standard_deviations)
+    if not noise > 0 or spread <= WEAK_SPAN_FACTOR * noise:
+        return None
+    worst = int(np.argmax(result.standard_deviations))
+    return (f"warning: the predicted parameter standard deviations are {spread * 1e6:.3g} µm "
+            f"RMS (up to {result.standard_deviations[worst] * 1e6:.3g} µm, "
+            f"{calibration.parameter_names()[worst]}), {spread / noise:.0f}x {what} "
+            f"({noise * 1e6:.3g} µm): the poses span too little: `gsp-drake calibrate plan`")
 
 
 # ---------------------------------------------------------------------------- outputs
@@ -225,6 +335,9 @@ def format_report(study: CalibrationStudy, *, source: str = "",
     """report.md."""
     lines = ["# Kinematic calibration", ""]
     lines += _report_header(study, source, nominal_source)
+    warning = weak_span_warning(study.result)
+    if warning is not None:
+        lines += [f"**{warning}**", ""]
     lines += _report_residuals(study)
     lines += _report_identifiability(study)
     lines += _report_prediction(study)
@@ -305,10 +418,15 @@ def _report_prediction(study: CalibrationStudy) -> list[str]:
     """report.md's predicted pose error over the operating workspace."""
     p = study.prediction
     w = p["workspace"]
+    where = (f"Over {p['poses']} poses of the operating workspace (±{w['translation_xy']:g} m "
+             f"in x, y, ±{w['translation_z']:g} m in z, ±{w['rotation_deg']:g}°, leg Jacobian "
+             f"condition number up to {w['max_condition']:.4g})"
+             if p.get("where", "workspace") == "workspace" else
+             f"Over the {p['poses']} fitted poses (the operating workspace, ±"
+             f"{w['translation_xy']:g} m, ±{w['translation_z']:g} m, ±{w['rotation_deg']:g}°, "
+             "holds no admissible pose of this platform)")
     return ["", "## Predicted pose error over the workspace", "",
-            f"Over {p['poses']} poses of the operating workspace (±{w['translation_xy']:g} m "
-            f"in x, y, ±{w['translation_z']:g} m in z, ±{w['rotation_deg']:g}°), first order "
-            "in the parameters:", "",
+            f"{where}, first order in the parameters:", "",
             "| | position RMS (µm) | position max (µm) | orientation RMS (µrad) | "
             "orientation max (µrad) |", "|---|---|---|---|---|",
             f"| nominal geometry's error | {_um(p['position_error_before_m_rms'])} | "
@@ -434,6 +552,7 @@ def write_outputs(study: CalibrationStudy, out: str | Path, *, source: str = "",
 
 
 def _check_seed(seed: int) -> None:
+    """Refuses a seed that is no non-negative integer."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"`seed` must be a non-negative integer, got {seed!r}")
 
@@ -492,6 +611,9 @@ def summary_text(study: CalibrationStudy, out: str | Path) -> str:
         lines.append(f"held-out ({v['poses']} poses): FK position error RMS "
                      f"{v['before']['position_rms_m'] * 1e6:.4g} -> "
                      f"{v['after']['position_rms_m'] * 1e6:.4g} µm")
+    warning = weak_span_warning(r)
+    if warning is not None:
+        lines.append(warning)
     lines.append(f"wrote {out / 'calibrated.yaml'}, {out / 'report.md'}, "
                  f"{out / 'calibration.png'}")
     return "\n".join(lines)
@@ -509,9 +631,9 @@ def write_pose_plan(out: str | Path, *, poses: int, geometry: str | Path | None 
     leave no pose of is refused)."""
     with refusing():
         nominal = load_geometry(geometry)
-        if poses < MIN_FIT_POSES:
-            raise ValueError(f"`poses` must be at least {MIN_FIT_POSES} (7 parameters per leg "
-                             f"and residuals to spare), got {poses}")
+        if poses < MIN_DISTINCT_POSES:
+            raise ValueError(f"`poses` must be at least {MIN_DISTINCT_POSES} (7 parameters per "
+                             "leg, residuals to spare and poses to hold out), got {poses}")
         if poses > MAX_PLAN_POSES or candidates > MAX_CANDIDATES:
             raise ValueError(f"`poses` {poses} / `candidates` {candidates}: at most "
                              f"{MAX_PLAN_POSES} poses of {MAX_CANDIDATES} candidates are "
@@ -520,7 +642,7 @@ def write_pose_plan(out: str | Path, *, poses: int, geometry: str | Path | None 
             raise ValueError(f"`candidates` ({candidates}) must be at least `poses` "
                              f"({poses})")
         _check_seed(seed)
-        files.writable_folder(Path(out).parent, "`out`'s folder")
+        _check_file_out(out, "poses.csv")
         try:
             positions, quaternions = planning.candidate_poses(
                 nominal, candidates, np.random.default_rng(seed), translation=translation,
@@ -533,37 +655,97 @@ def write_pose_plan(out: str | Path, *, poses: int, geometry: str | Path | None 
     return plan
 
 
+def _check_file_out(out: str | Path, example: str) -> None:
+    """Refuses an ``out`` that is a folder (it names the file to write: ``example`` in it,
+    say) or whose folder cannot be written."""
+    if Path(out).is_dir():
+        raise ValueError(f"`out` {out} is a folder: give the file to write, e.g. "
+                         f"{Path(out) / example}")
+    files.writable_folder(Path(out).parent, "`out`'s folder")
+
+
 @dataclasses.dataclass
 class SimulatedMeasurements:
     """``write_simulated_measurements``'s file: its measurements, the noise added (None:
-    none) and the seed it was drawn with."""
+    none), the seed it was drawn with, and the platform measured (``truth_file``: where a
+    platform drawn with build errors was written, else None)."""
 
     measurements: calibration.Measurements
     noise: calibration.NoiseModel | None
     seed: int
+    truth: GspGeometry
+    truth_file: Path | None = None
 
 
-def write_simulated_measurements(out: str | Path, *, truth: str | Path, poses: str | Path,
+def truth_path(out: str | Path) -> Path:
+    """Where ``calibrate simulate --build-errors`` writes the platform it drew: beside the
+    measurement file, named after it (``measurements.csv`` -> ``measurements_truth.yaml``)."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}_truth.yaml")
+
+
+def _drawn_platform(nominal: GspGeometry, build_errors: tuple[float, float],
+                    rng: np.random.Generator) -> GspGeometry:
+    """``calibration.perturbed_geometry`` of ``nominal`` with the build errors (joint centre,
+    reading offset: m, checked); ValueError naming `build_errors` otherwise."""
+    values = tuple(build_errors)
+    if len(values) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                   and np.isfinite(v) and 0 <= v <= MAX_BUILD_ERROR
+                                   for v in values):
+        raise ValueError(f"`build_errors` must be two numbers in [0, {MAX_BUILD_ERROR:g}] m "
+                         f"(joint centres, reading offsets), got {shorten(repr(build_errors), 80)}")
+    try:
+        return calibration.perturbed_geometry(nominal, rng, joint_error=float(values[0]),
+                                              offset_error=float(values[1]))
+    except ValueError as error:
+        raise ValueError(f"`build_errors` {values[0]:g}, {values[1]:g}: the drawn platform is "
+                         f"not a valid geometry: {error}") from None
+
+
+def write_simulated_measurements(out: str | Path, *, poses: str | Path,
+                                 truth: str | Path | None = None,
+                                 build_errors: tuple[float, float] | None = None,
+                                 geometry: str | Path | None = None,
                                  pose_std: float | None = None,
                                  orientation_std: float | None = None,
                                  reading_std: float | None = None,
                                  seed: int = 0) -> SimulatedMeasurements:
-    """``gsp-drake calibrate simulate``: the measurement file ``out`` a known platform
-    (``truth``, a geometry YAML) gives at the poses of the poses CSV ``poses``, with the noise
-    of the three standard deviations (drawn with ``seed``). Everything is checked first
-    (``InputError``: a pose beyond the truth's stroke too)."""
+    """``gsp-drake calibrate simulate``: the measurement file ``out`` a known platform gives
+    at the poses of the poses CSV ``poses``, with the noise of the three standard deviations.
+    The platform is ``truth`` (a geometry YAML), or one drawn with ``build_errors`` (joint
+    centre, reading offset: uniform ± each, m) about the nominal ``geometry`` (default
+    Table 1) and written to ``truth_path(out)`` first. One generator seeded with ``seed``
+    draws the platform, then the noise. Everything is checked first (``InputError``: a pose
+    beyond the platform's stroke too)."""
     with refusing():
-        platform = load_geometry(truth)
+        if (truth is None) == (build_errors is None):
+            raise ValueError("give `truth` (the platform's geometry file) or `build_errors` "
+                             "(to draw one), not both or neither")
+        if truth is not None and geometry is not None:
+            raise ValueError("`geometry` is the nominal `build_errors` are drawn about: with "
+                             "`truth` it is not used")
+        _check_seed(seed)
+        rng = np.random.default_rng(seed)
+        if build_errors is None:
+            platform = load_geometry(truth)
+        else:
+            platform = _drawn_platform(load_geometry(geometry), build_errors, rng)
         times, positions, quaternions = read_poses(poses)
         noise = noise_model(platform, pose_std, orientation_std, reading_std)
-        _check_seed(seed)
         try:
             calibration.simulate_measurements(platform, positions, quaternions)  # the stroke
         except ValueError as error:
             raise ValueError(f"`poses` {poses}: {error}") from None
-        files.writable_folder(Path(out).parent, "`out`'s folder")
-    measured = calibration.simulate_measurements(
-        platform, positions, quaternions, noise=noise, rng=np.random.default_rng(seed),
-        times=times)
+        _check_file_out(out, "measurements.csv")
+    measured = calibration.simulate_measurements(platform, positions, quaternions,
+                                                 noise=noise, rng=rng, times=times)
+    written = None
+    if build_errors is not None:
+        written = truth_path(out)
+        files.write_text(written, "# The platform gsp-drake calibrate simulate drew (build "
+                         f"errors {build_errors[0]:g} m, {build_errors[1]:g} m, seed {seed}) "
+                         f"and measured in {Path(out).name}.\n" +
+                         yaml.safe_dump(platform.to_dict(), sort_keys=False,
+                                        default_flow_style=None, width=100))
     write_measurements(out, measured)
-    return SimulatedMeasurements(measured, noise, seed)
+    return SimulatedMeasurements(measured, noise, seed, platform, written)

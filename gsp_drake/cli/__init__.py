@@ -78,10 +78,26 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _TopParser(prog="gsp-drake", description=DESCRIPTION)
     parser.add_argument("--version", action="version",
                         version=f"gsp-drake {package_version()}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser,
+                                metavar="COMMAND")
     for command in COMMANDS:
         command.add_parser(sub)
+    _describe(parser)
     return parser
+
+
+def _describe(parser: argparse.ArgumentParser) -> None:
+    """Gives each sub-command without a ``description`` its one-line help as one (what
+    ``gsp-drake COMMAND --help`` says first), down to ``calibrate plan``."""
+    for action in parser._actions:
+        if not isinstance(action, argparse._SubParsersAction):
+            continue
+        helps = {choice.dest: choice.help for choice in action._choices_actions}
+        for name, command in action.choices.items():
+            line = helps.get(name)
+            if not command.description and line:
+                command.description = f"{line[0].upper()}{line[1:]}."
+            _describe(command)
 
 
 def _status(stop: SystemExit) -> int:
@@ -100,8 +116,13 @@ def main(argv: list[str] | None = None) -> int:
         The exit status: 0 done; 1 a run that failed or diverged, or a controller that
         failed while running (one line says why: ``ControllerFailure``); 2 a refused input,
         or a controller whose ``__init__`` raised (one line names it); 130 / 143 interrupted
-        by Ctrl-C / SIGTERM.
+        by Ctrl-C / SIGTERM. A bare ``gsp-drake`` prints its usage and the commands on
+        stdout and exits 2 (a usage error, as argparse's; git's bare call exits 1).
     """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv:
+        build_parser().print_help()
+        return 2
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # argparse's refusal (status 2) or --help (0)

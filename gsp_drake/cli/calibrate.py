@@ -4,6 +4,7 @@
 ``write_simulated_measurements``)."""
 
 import argparse
+import math
 import time
 from typing import Any
 
@@ -35,12 +36,13 @@ def with_default_command(argv: list[str]) -> list[str]:
 
 def _noise_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pose-std", type=positive_float, default=None, metavar="M",
-                        help="the instrument's position error, m per axis")
+                        help="the instrument's position error, m per axis (default: none "
+                        "stated: the fit is unweighted)")
     parser.add_argument("--orientation-std", type=positive_float, default=None,
                         metavar="RAD", help="its orientation error, rad per axis (default: "
                         "--pose-std / the platform joints' RMS radius)")
     parser.add_argument("--reading-std", type=positive_float, default=None, metavar="M",
-                        help="each leg reading's error, m")
+                        help="each leg reading's error, m (default: none stated)")
 
 
 def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
@@ -48,8 +50,8 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
     calibrate = sub.add_parser(
         "calibrate", help="kinematic calibration from measured poses and leg readings",
         description="gsp-drake calibrate MEASUREMENTS.csv --out DIR [options] | calibrate "
-        "plan --poses N --out poses.csv | calibrate simulate --truth TRUE.yaml --poses "
-        "poses.csv --out MEAS.csv")
+        "plan --poses N --out poses.csv | calibrate simulate (--truth TRUE.yaml | "
+        "--build-errors JOINT_M,OFFSET_M) --poses poses.csv --out MEAS.csv")
     commands = calibrate.add_subparsers(dest="calibrate_command", required=True,
                                         metavar="MEASUREMENTS.csv | plan | simulate")
     _add_fit(commands, calibrate.prog)
@@ -64,7 +66,8 @@ def _add_fit(commands: Subparsers, prog: str) -> None:
                               "(the default: 'calibrate MEASUREMENTS.csv ...')")
     fit.add_argument("measurements", metavar="MEASUREMENTS.csv",
                      help="header t,x,y,z,qw,qx,qy,qz,r1,...,r6 (pose of P in B, SI)")
-    fit.add_argument("--out", required=True, metavar="DIR")
+    fit.add_argument("--out", required=True, metavar="DIR",
+                     help="the folder of calibrated.yaml, report.md and calibration.png")
     fit.add_argument("--geometry", default=None, metavar="NOMINAL.yaml",
                      help="the nominal geometry (default: Table 1)")
     _noise_options(fit)
@@ -81,8 +84,10 @@ def _add_fit(commands: Subparsers, prog: str) -> None:
 def _add_plan(commands: Subparsers) -> None:
     plan = commands.add_parser("plan", help="plan N reachable poses of maximal "
                                "observability")
-    plan.add_argument("--poses", type=positive_int, required=True, metavar="N")
-    plan.add_argument("--out", required=True, metavar="poses.csv")
+    plan.add_argument("--poses", type=positive_int, required=True, metavar="N",
+                      help="how many poses to plan (at least 10)")
+    plan.add_argument("--out", required=True, metavar="poses.csv",
+                      help="the poses file to write (header t,x,y,z,qw,qx,qy,qz)")
     plan.add_argument("--geometry", default=None, metavar="FILE",
                       help="the nominal geometry (default: Table 1)")
     plan.add_argument("--seed", type=non_negative_int, default=None,
@@ -96,14 +101,40 @@ def _add_plan(commands: Subparsers) -> None:
     finish(plan, run_plan)
 
 
+def build_errors(text: str) -> tuple[float, float]:
+    """``JOINT_M,OFFSET_M``: two finite numbers >= 0 (m)."""
+    parts = text.split(",")
+    try:
+        values = tuple(float(part) for part in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"must be JOINT_M,OFFSET_M (two numbers >= 0, m), "
+                                         f"got {text!r}")
+    return values[0], values[1]
+
+
 def _add_simulate(commands: Subparsers) -> None:
     simulate = commands.add_parser("simulate", help="a measurement file of a known platform")
-    simulate.add_argument("--truth", required=True, metavar="TRUE.yaml")
-    simulate.add_argument("--poses", required=True, metavar="poses.csv")
-    simulate.add_argument("--out", required=True, metavar="MEAS.csv")
+    platform = simulate.add_mutually_exclusive_group(required=True)
+    platform.add_argument("--truth", metavar="TRUE.yaml",
+                          help="the measured platform's geometry file (default: none; "
+                          "--build-errors draws one)")
+    platform.add_argument("--build-errors", type=build_errors, default=None,
+                          metavar="JOINT_M,OFFSET_M",
+                          help="draw the platform instead: every joint centre coordinate "
+                          "moved by uniform ± JOINT_M and every leg-reading offset ± OFFSET_M "
+                          "(m) from --geometry; written to MEAS_truth.yaml beside --out "
+                          "(default: --truth is given instead)")
+    simulate.add_argument("--geometry", default=None, metavar="NOMINAL.yaml",
+                          help="with --build-errors: the nominal geometry (default: Table 1)")
+    simulate.add_argument("--poses", required=True, metavar="poses.csv",
+                          help="the poses to measure at (calibrate plan writes them)")
+    simulate.add_argument("--out", required=True, metavar="MEAS.csv",
+                          help="the measurement file to write")
     _noise_options(simulate)
     simulate.add_argument("--seed", type=non_negative_int, default=None,
-                          help="of the noise (default 0)")
+                          help="of the drawn platform, then the noise (default 0)")
     finish(simulate, run_simulate)
 
 
@@ -146,12 +177,20 @@ def run_simulate(args: argparse.Namespace) -> int:
     """``calibrate simulate``: writes the measurement file and says with what noise."""
     from gsp_drake.calibration.report import write_simulated_measurements
 
-    written = write_simulated_measurements(args.out, truth=args.truth, poses=args.poses,
-                                           **_noise(args), **given(seed=args.seed))
+    written = write_simulated_measurements(
+        args.out, poses=args.poses, **_noise(args),
+        **given(truth=args.truth, build_errors=args.build_errors, geometry=args.geometry,
+                seed=args.seed))
     noise = written.noise
     errors = "no noise" if noise is None else (
         f"noise: position {noise.position_std:g} m, orientation {noise.orientation_std:.3g} "
         f"rad per axis, readings {noise.reading_std:g} m (seed {written.seed})")
+    if written.truth_file is not None:
+        joint, offset = args.build_errors
+        print(f"wrote {written.truth_file}: the platform drawn with joint centres ± {joint:g} m "
+              f"and reading offsets ± {offset:g} m from {args.geometry or 'Table 1'} (seed "
+              f"{written.seed})")
+    platform = args.truth or written.truth_file
     print(f"wrote {args.out}: {len(written.measurements)} poses of the platform "
-          f"{args.truth}, {errors}")
+          f"{platform}, {errors}")
     return 0

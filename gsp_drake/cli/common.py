@@ -9,6 +9,7 @@ or Dask); a command's ``run`` imports what it needs.
 
 import argparse
 import contextlib
+import json
 import math
 import re
 import sys
@@ -41,7 +42,9 @@ class Parser(argparse.ArgumentParser):
     """argparse with its refusals in one line (no usage block): ``gsp-drake: error: ...``."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"gsp-drake: error: {self.prog.split()[-1]}: {message}\n")
+        command = self.prog.split()[-1]  # the sub-command's name; none for gsp-drake's own
+        where = f"{command}: " if " " in self.prog else ""
+        self.exit(2, f"gsp-drake: error: {where}{message}\n")
 
 
 # ---------------------------------------------------------------- the number types
@@ -141,11 +144,24 @@ def say(args: argparse.Namespace, *, prefix: str = "") -> Callable[[str], None]:
     return line_out
 
 
+def add_verbose_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """--verbose: the full JSON (``what``) instead of the short summary printed by default."""
+    parser.add_argument("--verbose", action="store_true",
+                        help=f"print the full {what} as JSON (default: a short summary of "
+                             "the key metrics and the files written)")
+
+
+def print_json(data: Mapping[str, Any]) -> None:
+    """``data`` as indented JSON on stdout (what --verbose prints)."""
+    print(json.dumps(data, indent=1))
+
+
 def add_key_arguments(parser: argparse.ArgumentParser) -> None:
     """--key and --insecure: the bus's shared key (or none, said so)."""
     parser.add_argument("--key", metavar="FILE", default=None,
                         help="the link's key file (gsp-drake lcm-key FILE writes one): every "
-                             "message is signed and checked with it; needed over udpm://")
+                             "message is signed and checked with it; needed over udpm:// "
+                             "(default: none)")
     parser.add_argument("--insecure", action="store_true",
                         help="run over udpm:// without a key (any process on the host can "
                              "then command the platform; a warning says so)")
@@ -157,7 +173,7 @@ def add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
                         help="local worker processes (default: one per core)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="an existing Dask scheduler (tcp://HOST:PORT) instead of a local "
-                             "cluster")
+                             "cluster (default: a local cluster of --workers)")
     parser.add_argument("--scheduler-timeout", type=positive_float, default=None,
                         metavar="SECONDS",
                         help="how long to try to reach --scheduler (default 10 s)")

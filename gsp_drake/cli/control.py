@@ -14,9 +14,11 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
     add_program_arguments(parser)
     parser.add_argument("--controller", default=None, metavar="CONTROLLER",
                         help="a shipped name or package.module:Class (default: the "
-                             "scenario's)")
+                             "scenario's, else finite_time_smc, the paper's proposed "
+                             "controller)")
     parser.add_argument("--parameters", metavar="FILE",
-                        help="the controller's parameters (a YAML, as gsp-drake tune writes)")
+                        help="the controller's parameters (a YAML, as gsp-drake tune writes; "
+                             "default: the scenario's for it, else the controller's own)")
     parser.add_argument("--wait", type=positive_float, default=None, metavar="S",
                         help="wait up to S s for the station's first status (default 30)")
     return finish(parser, run, **FLAGS)

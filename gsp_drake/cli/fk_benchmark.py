@@ -15,7 +15,8 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--scipy-points", type=positive_int, default=None,
                         help="how many of the points to also solve with scipy (default: all)")
     parser.add_argument("--seed", type=int, default=None, help="of the poses (default 1)")
-    parser.add_argument("--out", default="results")
+    parser.add_argument("--out", default="results", metavar="DIR",
+                        help="the folder of fk_study.json, .png, .txt (default: results)")
     return finish(parser, run)
 
 

@@ -29,5 +29,7 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else default_sdf_path()
         files.writable_folder(out.parent, "--out's folder")
     write_sdf(geometry, out)
-    print(f"wrote {out}")
+    source = args.geometry or "Table 1 (models/gsp_table1.yaml)"
+    print(f"wrote {out}: the SDF model (base, platform, six two-section legs) of the geometry "
+          f"{source}")
     return 0

@@ -18,8 +18,10 @@ def add_program_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", required=True, help=scenario_choices())
     parser.add_argument("--scenario-text", metavar="YAML",
                         help="a YAML mapping written over the scenario, e.g. "
-                             "'{hardware: {command_expire: 0.01}}'")
-    parser.add_argument("--out", required=True, metavar="DIR")
+                             "'{hardware: {command_expire: 0.01}}' (default: none)")
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="the folder of the program's files (its JSON, arrays and "
+                             "timing.json)")
     parser.add_argument("--lcm-url", default=None, metavar="URL",
                         help="the LCM bus (default: the scenario's lcm_url, "
                              "udpm://239.255.76.67:7667?ttl=0)")
@@ -30,17 +32,19 @@ def add_program_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds of station time (default: the scenario's); give both "
                              "programs the same")
     parser.add_argument("--cpu", type=int, default=None, metavar="N",
-                        help="pin the loop's thread to CPU N (os.sched_setaffinity)")
+                        help="pin the loop's thread to CPU N (os.sched_setaffinity; "
+                             "default: unpinned)")
     parser.add_argument("--helper-cpu", type=int, default=None, metavar="N",
                         help="pin the process's other threads (LCM's socket readers) to CPU "
                              "N, off the loop's CPU (the controller's, where they preempt "
-                             "it)")
+                             "it; default: unpinned)")
     parser.add_argument("--helper-policy", choices=("batch", "normal"), default="batch",
                         help="with --helper-cpu: the other threads under SCHED_BATCH (they "
                              "never preempt the loop when a packet wakes them; default) or "
                              "the normal policy")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="P",
-                        help="run under SCHED_FIFO at priority P (1-99), where permitted")
+                        help="run under SCHED_FIFO at priority P (1-99), where permitted "
+                             "(default: the normal policy)")
     parser.add_argument("--gc", choices=("freeze", "on"), default="freeze",
                         help="freeze: no garbage collection inside the loop (default)")
     parser.add_argument("--wait-mode", choices=WAIT_MODES, default=None,

@@ -9,7 +9,9 @@ from gsp_drake.cli.common import Subparsers, finish, given, positive_int
 def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
     """Adds ``reproduce`` to the CLI's sub-commands."""
     parser = sub.add_parser("reproduce", help="Cases 1-3 with all five controllers, and Case 4")
-    parser.add_argument("--out", default="results")
+    parser.add_argument("--out", default="results", metavar="DIR",
+                        help="the folder of metrics.json, tables, figures and the FK study "
+                             "(default: results)")
     parser.add_argument("--fk-points", type=positive_int, default=None,
                         help="Case 4's random workspace poses (default 2000)")
     parser.add_argument("--html", action="store_true",

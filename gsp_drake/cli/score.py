@@ -19,11 +19,14 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--controller", action="append", required=True, metavar="CONTROLLER",
                         help="a shipped name or package.module:Class; repeat for several")
     parser.add_argument("--parameters", action="append", metavar="FILE",
-                        help="a parameters YAML (as gsp-drake tune writes); repeatable")
+                        help="a parameters YAML (as gsp-drake tune writes); repeatable "
+                             "(default: each controller's own)")
     parser.add_argument("--scenario-text", metavar="YAML",
                         help="a YAML mapping written over every battery scenario, e.g. "
-                             "'{drives: {kind: electric}}'")
-    parser.add_argument("--out", required=True)
+                             "'{drives: {kind: electric}}' (default: none)")
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="the battery's folder (runs, scorecard.md/json/png); the same "
+                             "command resumes it")
     add_cluster_arguments(parser)
     parser.add_argument("--html", action="store_true",
                         help="also write a Meshcat replay of each scored controller in Case 3")

@@ -2,13 +2,14 @@
 (``gsp_drake.hardware.programs.simulate_scenario``)."""
 
 import argparse
-import json
 
 from gsp_drake.cli.common import (
     Subparsers,
     add_key_arguments,
+    add_verbose_argument,
     finish,
     positive_float,
+    print_json,
     warn,
 )
 
@@ -21,22 +22,28 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--scenario", required=True, help=scenario_choices())
     parser.add_argument("--scenario-text", metavar="YAML",
                         help="a YAML mapping written over the scenario, e.g. "
-                             "'{faults: {sensor_noise_std: 1e-4}}'")
+                             "'{faults: {sensor_noise_std: 1e-4}}' (default: none)")
     parser.add_argument("--geometry", metavar="FILE",
                         help="the platform's geometry YAML (default: the scenario's, Table 1)")
     parser.add_argument("--controller", default=None, metavar="CONTROLLER",
                         help=f"{controller_choices()} | package.module:Class (a "
-                             "LegController subclass); default: the scenario's")
+                             "LegController subclass); default: the scenario's, else "
+                             "finite_time_smc, the paper's proposed controller (said so)")
     parser.add_argument("--parameters", metavar="FILE",
-                        help="the controller's parameters (a YAML, as gsp-drake tune writes)")
-    parser.add_argument("--out", default="results")
+                        help="the controller's parameters (a YAML, as gsp-drake tune writes; "
+                             "default: the scenario's for it, else the controller's own)")
+    parser.add_argument("--out", default="results", metavar="DIR",
+                        help="the folder of SCENARIO_CONTROLLER.json, .npz, .png "
+                             "(default: results)")
+    add_verbose_argument(parser, "metrics")
     parser.add_argument("--html", action="store_true",
                         help="also write OUT/replay.html, a self-contained Meshcat replay")
     parser.add_argument("--meshcat", action="store_true",
                         help="serve Meshcat during the run (prints the URL; paced at real "
                              "time)")
     parser.add_argument("--realtime", type=positive_float, default=None, metavar="RATE",
-                        help="pace the run at RATE x real time")
+                        help="pace the run at RATE x real time (default: as fast as it "
+                             "runs)")
     parser.add_argument("--over-lcm", action="store_true",
                         help="the station and the controller talk over LCM (memq://, in this "
                              "process): the path of hardware-sim and control; writes "
@@ -49,7 +56,8 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Runs the scenario, prints its metrics and the files written."""
+    """Runs the scenario, prints a summary of its metrics (all of them with --verbose) and
+    the files written."""
     from gsp_drake.hardware.programs import simulate_scenario
 
     result = simulate_scenario(
@@ -57,7 +65,10 @@ def run(args: argparse.Namespace) -> int:
         controller=args.controller, parameters=args.parameters, html=args.html,
         meshcat=args.meshcat, realtime=args.realtime, over_lcm=args.over_lcm,
         lcm_url=args.lcm_url, key_file=args.key, insecure=args.insecure, warn=warn(args))
-    print(json.dumps(result.metrics, indent=1))
-    print(f"wrote {result.metrics_path}, {', '.join(str(w) for w in result.written)}"
-          f"{' (the replay opens offline in a browser)' if args.html else ''}")
+    from gsp_drake.hardware.programs import simulation_summary
+
+    if args.verbose:
+        print_json(result.metrics)
+    print(simulation_summary(result) + (" (the replay opens offline in a browser)"
+                                        if args.html else ""))
     return 0

@@ -19,7 +19,9 @@ def add_parser(sub: Subparsers) -> argparse.ArgumentParser:
     parser = sub.add_parser("sweep", help="a parameter sweep or Monte Carlo study on Dask")
     parser.add_argument("spec", help="a sweep spec (YAML), or a shipped one: robustness, "
                         "claim_step_rejection, claim_saturation, claim_effort")
-    parser.add_argument("--out", required=True)
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="the study's folder (results.csv, plots); the same command "
+                             "resumes it")
     add_cluster_arguments(parser)
     parser.add_argument("--max-runs", type=positive_int, default=None, metavar="N",
                         help="refuse a spec of more runs than N (default 100000)")

@@ -183,7 +183,7 @@ CONTROLLERS = {entry.name: entry for entry in (
                     FiniteTimeSmcController),
     ControllerEntry("finite_time_smc_sat", "PropSat", "tab:orange", FiniteTimeSmcParameters,
                     FiniteTimeSmcController, {"switching": "saturation"}),
-    # Beyond the paper (issue 15): second-order sliding modes on the same model.
+    # Beyond the paper: second-order sliding modes on the same model.
     ControllerEntry("super_twisting", "STA", "tab:brown", SuperTwistingParameters,
                     SuperTwistingController),
     ControllerEntry("adaptive_smc", "ASTA", "tab:pink", AdaptiveSmcParameters,

@@ -100,10 +100,61 @@ def _check_table(table: np.ndarray, what: str, *, lines: Sequence[int] | np.ndar
 
 def read_motion_csv(path: str | Path) -> VehicleMotion:
     """Reads and checks a motion CSV; ``ValueError`` naming the file, the column, the line
-    and the value for anything it refuses."""
+    and the value for anything it refuses. A motion longer than a run may be (the memory
+    its loop would take at the loop's default step) is refused from the file's first and
+    last lines, before the rest is read (an hour at 1 kHz took 24 s and 3 GB to parse)."""
     path = Path(path)
+    span = _peek_time_span(path)
+    if span is not None:
+        _check_span(span, f"motion file {path}")
     text = gsp_files.read_input_text(path, "motion file", MAX_CSV_BYTES)
     return parse_motion_csv(text, what=f"motion file {path}")
+
+
+PEEK_BYTES = 64 * 1024  # read at each end of a motion file to find its first and last t
+
+
+def _peek_time_span(path: Path) -> tuple[float, float] | None:
+    """The t of a motion file's first data line and of its last line, read from its two ends
+    (``PEEK_BYTES`` each); None if they do not read plainly as a header with ``t`` and two
+    rows of its length (the full parse then says what is wrong)."""
+    try:
+        with path.open("rb") as handle:
+            head = handle.read(PEEK_BYTES)
+            size = handle.seek(0, 2)
+            handle.seek(max(0, size - PEEK_BYTES))
+            tail = handle.read()
+    except OSError:
+        return None  # read_input_text words it
+    head_lines = [line for line in head.decode("utf-8", "replace").splitlines() if line.strip()]
+    tail_lines = [line for line in tail.decode("utf-8", "replace").splitlines() if line.strip()]
+    if len(head_lines) < 3 or not tail_lines:  # the header, a whole first row
+        return None
+    header, first, last = csv.reader([head_lines[0], head_lines[1], tail_lines[-1]])
+    header = [cell.strip() for cell in header]
+    if "t" not in header or len(first) != len(header) or len(last) != len(header):
+        return None
+    column = header.index("t")
+    try:
+        span = float(first[column]), float(last[column])
+    except ValueError:
+        return None
+    return span if all(math.isfinite(t) for t in span) and span[1] > span[0] else None
+
+
+def _check_span(span: tuple[float, float], what: str) -> None:
+    """ValueError if the motion from t = ``span[0]`` to ``span[1]`` (s), on the loop's grid
+    (as ``resample`` makes it), is longer than a run may be."""
+    from gsp_drake.simulation.scenarios import ScenarioConfig, check_run_memory
+
+    time_step = ScenarioConfig().time_step
+    steps = int(math.floor((span[1] - span[0]) / time_step * (1.0 + 1e-12)))
+    try:
+        check_run_memory(steps * time_step, time_step)
+    except ValueError as error:
+        raise ValueError(f"{what}: its first and last lines run from t = {span[0]:.9g} s to "
+                         f"{span[1]:.9g} s: {error}; cut the motion into shorter files") \
+            from None
 
 
 def parse_motion_csv(text: str, *, what: str = "motion CSV") -> VehicleMotion:

@@ -309,6 +309,15 @@ def summary_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def summary_text(result: CueResult) -> str:
+    """A finished cue in a few lines: its status, ``summary_table`` and the files written
+    (``gsp-drake cue`` prints it; cue.json holds everything)."""
+    m = result.metrics
+    return "\n".join([f"status {m['status']}: {m['motion']} ({m['duration_s']:g} s) with "
+                      f"{m['controller']}", summary_table(m),
+                      f"wrote {', '.join(str(p) for p in result.written)}"])
+
+
 def _cueing_parameters(cueing: str | Path | CueingParameters | None) -> CueingParameters:
     if isinstance(cueing, CueingParameters):
         return cueing
@@ -348,4 +357,4 @@ def cue(motion: str | Path | VehicleMotion, *, out: str | Path,
 
 __all__ = ["DEFAULT_CONTROLLER", "CuePlan", "CueResult", "cue", "plan_cue", "quaternion_rpy",
            "read_cueing_parameters", "resolve_motion", "run_cue", "summary_table",
-           "write_cue"]
+           "summary_text", "write_cue"]

@@ -48,7 +48,7 @@ from scipy.signal import cont2discrete
 
 from gsp_drake.errors import shorten
 
-STANDARD_GRAVITY = 9.81  # m/s², the value (a vehicle at rest reads fz = +9.81)
+STANDARD_GRAVITY = 9.81  # m/s², the value the motion files use (a vehicle at rest reads fz = +9.81)
 MAX_TIME_STEP = 0.1  # s: the filter runs at the loop's period, at least the 10 Hz input rate
 
 _AXES = ("x", "y", "z")
@@ -116,7 +116,7 @@ class CueingParameters:
       every shipped manoeuvre at least 4 cm inside the stroke at 1 kHz (the braking stop, the
       tightest, would allow 1.25 times this cue at a 1 cm margin: ``workspace_scale``); the
       room is left for the closed loop's tracking error and for harsher user manoeuvres.
-    - ``tilt_gain`` 1 (the issue's: a sustained 1 m/s² gives asin(1/9.81) = 5.85°),
+    - ``tilt_gain`` 1 (full tilt coordination: a sustained 1 m/s² gives asin(1/9.81) = 5.85°),
       ``tilt_frequency`` 1.25 rad/s with ``tilt_damping`` 1.0 (the survey's frequency,
       critically damped so the tilt never overshoots what the vehicle's force asks),
       ``tilt_limit_deg`` 20° (asin: at most 3.36 m/s² sustained; the platform reaches ±37° of

@@ -136,7 +136,7 @@ def check_cpus(*cpus: int | None, **options: int | None) -> None:
     """Whether each CPU given is one this process may run on (``os.sched_getaffinity``).
 
     ``check_cpus(cpu=settings.cpu, helper_cpu=settings.helper_cpu)`` names each refusal by its
-    parameter in backticks (`` `cpu` ``, `` `helper_cpu` ``: the command line shows the flag);
+    parameter in backticks (```cpu```, ```helper_cpu```: the command line shows the flag);
     a CPU given by position is named as itself. None (an option not given) is skipped.
 
     Args:

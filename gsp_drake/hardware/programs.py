@@ -51,6 +51,7 @@ from gsp_drake.simulation.closed_loop import ClosedLoop, Run, build_closed_loop,
 from gsp_drake.simulation.scenarios import ScenarioConfig, load_scenario
 
 DEFAULT_WAIT_S = 30.0
+PROPOSED_CONTROLLER = "finite_time_smc"  # the paper's (Sec. 3.2): when none is named
 Warn = Callable[[str], None]
 
 
@@ -148,16 +149,26 @@ def controller_from(scenario: ScenarioConfig, *, controller: str | None = None,
                     parameters: str | Path | None = None) -> tuple[LegController, str]:
     """(the controller, its name): ``controller`` (a reference) with ``parameters`` (a YAML
     file, as ``gsp-drake tune`` writes) over the scenario's parameters for it, or the
-    scenario's controller (one reading of those options for simulate and control)."""
-    name = controller or (scenario.controller.name if scenario.controller else None)
-    if not name:
-        raise ValueError(f"scenario {scenario.name} names no controller: give `controller` "
-                         "or add 'controller: {name: ...}' to it")
+    scenario's controller, or, when it names none, the paper's proposed one
+    (``PROPOSED_CONTROLLER``; ``chosen_controller`` says which): one reading of those options
+    for simulate and control."""
+    name = controller or (scenario.controller.name if scenario.controller else None) or \
+        PROPOSED_CONTROLLER
     values = dict(scenario.controller.parameters) if scenario.controller and \
         scenario.controller.name == name else {}
     if parameters:
         values.update(read_parameters_file(parameters, name)[1])
     return make_controller(name, **values), name
+
+
+def chosen_controller(scenario: ScenarioConfig, controller: str | None) -> str:
+    """Why ``controller_from`` chose its controller, in words: "" for one given, "the
+    scenario's" or "the paper's proposed controller: the scenario names none"."""
+    if controller:
+        return ""
+    if scenario.controller is not None and scenario.controller.name:
+        return "the scenario's"
+    return "the paper's proposed controller: the scenario names none"
 
 
 def hardware_sim(scenario: str | ScenarioConfig, *, out: str | Path,
@@ -256,9 +267,45 @@ def simulate_scenario(scenario: str | ScenarioConfig, *, out: str | Path,
         if plan.loop is None else ""
     for line in plan.warnings:
         warn(line)
-    print(f"simulating {plan.scenario.name} with {plan.name} ({plan.scenario.duration} s)"
-          f"{over} ...")
+    why = chosen_controller(plan.scenario, controller)
+    print(f"simulating {plan.scenario.name} with {plan.name}{f' ({why})' if why else ''} "
+          f"({plan.scenario.duration} s){over} ...", flush=True)
     return _run_simulation(plan, html=html)
+
+
+def _legs(values: list[float], unit: str, digits: str = ".3g") -> str:
+    """Six legs' values as "MEAN (worst leg MAX) UNIT"."""
+    mean, worst = sum(values) / len(values), max(values)
+    return f"{mean:{digits}} (worst leg {worst:{digits}}) {unit}"
+
+
+def simulation_summary(result: SimulationResult) -> str:
+    """A finished run in a few lines: its status, the key metrics (mean and worst leg), its
+    events and the files written (``gsp-drake simulate`` prints it; the whole metrics are
+    in ``metrics_path``)."""
+    m = result.metrics
+    settled = [v for v in m["convergence_time_steps"] if v is not None]
+    steps = f", in {_legs(settled, 'steps', '.0f')}" if settled else ""
+    events = {name: sorted({e["leg"] for e in found}) for name, found in m["events"].items()
+              if found}
+    lines = [
+        f"status {m['status']}: {m['simulated_time_s']:g} s simulated in "
+        f"{m['sim_wall_time_s']:.2f} s",
+        f"average tracking error {_legs(m['average_tracking_error_m'], 'm')}; "
+        f"peak in the last 1 s {_legs(m['peak_tracking_error_final_1s_m'], 'm')}",
+        f"control effort {_legs(m['control_effort_N2s'], 'N² s')}; force total variation "
+        f"{_legs(m['force_total_variation_N'], 'N')}",
+        f"settled: {len(settled)} of 6 legs{steps}",
+        f"margins: least stroke margin {1e3 * min(m['margins']['min_stroke_margin_m']):.1f} "
+        f"mm; condition number up to {m['margins']['max_condition_number']:.3g}",
+        "events: " + ("; ".join(f"{name} on legs {', '.join(map(str, legs))}"
+                                for name, legs in events.items()) or "none"),
+    ]
+    if m.get("max_fk_position_error_m") is not None:
+        lines.append(f"FK estimate error: up to {m['max_fk_position_error_m']:.3g} m")
+    paths = [result.metrics_path, *result.written]
+    lines.append(f"wrote {', '.join(str(p) for p in paths)}")
+    return "\n".join(lines)
 
 
 def _check_simulation(scenario: str | ScenarioConfig, *, out: str | Path,

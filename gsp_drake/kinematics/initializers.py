@@ -27,6 +27,9 @@ from gsp_drake.kinematics.workspace import Workspace, sample_poses
 from gsp_drake.resources import model_file
 
 FORMAT_VERSION = 1
+# About how long training the default parameters takes (s): the shipped models' own
+# training_seconds were 27 and 26; a newcomer's laptop measured 42 for the SVR.
+TRAINING_SECONDS = {"svr": 40.0, "mlp": 30.0}
 
 
 def cache_dir() -> Path:
@@ -235,7 +238,7 @@ class SvrInitializer(_LearnedInitializer):
         Ys = (Y - scaling.y_mean) / scaling.y_scale
         models = [SVR(kernel="rbf", gamma=parameters.gamma, C=parameters.C,
                       epsilon=parameters.epsilon, cache_size=500).fit(Xs, Ys[:, k])
-                  for k in tqdm(range(8), desc="training SVR", unit="component",
+                  for k in tqdm(range(8), desc="training the FK guess (SVR)", unit="model",
                                 file=sys.stderr, disable=None)]
         union = np.unique(np.concatenate([m.support_ for m in models]))
         position = {index: row for row, index in enumerate(union)}
@@ -335,8 +338,19 @@ def load_or_train(kind: str, geometry: GspGeometry, workspace: Workspace | None 
             loaded = cls.load(path)
             if loaded.geometry == geometry and loaded.workspace == workspace:
                 return loaded
+    cached = initializer_path(kind, geometry)
     if log:
-        log(f"training the {kind} initializer for geometry {geometry.fingerprint()} ...")
+        log(f"training the FK guess ({kind}) for this geometry ({geometry.fingerprint()}), "
+            f"~{TRAINING_SECONDS[kind]:.0f} s, cached after in {cached} ...")
     trained = cls.train(geometry, workspace)
-    trained.save(initializer_path(kind, geometry))
+    trained.save(cached)
+    if log:
+        log(f"trained the FK guess ({kind}) in {trained.info['training_seconds']:.0f} s")
     return trained
+
+
+def stderr_line(line: str) -> None:
+    """A ``log`` for ``load_or_train`` that says its line on stderr (``gsp-drake: LINE``):
+    what the closed loop's estimator gives it, so a new geometry's training is never
+    silent."""
+    print(f"gsp-drake: {line}", file=sys.stderr, flush=True)

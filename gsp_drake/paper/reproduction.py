@@ -67,6 +67,9 @@ def reproduce(out: str | Path, *, fk_points: int = DEFAULT_FK_POINTS,
     with refusing():
         _check_points(fk_points, "fk_points")
         folder = files.writable_folder(out, "`out`")
+    print(f"reproducing the paper into {folder}: Cases 1-3 with the five controllers (15 "
+          f"runs), then Case 4 ({fk_points} poses); a first run after an install compiles "
+          "the numba kernels first (~20 s, cached after)", flush=True)
     start = time.perf_counter()
     metrics: dict[str, dict[str, dict]] = {}
     signals: dict[str, dict[str, dict]] = {}

@@ -102,8 +102,8 @@ for _metric in METRICS:  # a metric of a part the battery has not is refused on 
 # scorecard.csv's columns, in order (the names are the interface): the table's.
 COLUMNS = ("controller", *(m.name for m in METRICS))
 
-# The all-claims goal (issue 15, section 3): the proposed controller's Case 2 error here, the
-# paper's Prop SM effort (Table 3), the saturation study's force total variation at
+# The all-claims goal (every claim of the paper at once): the proposed controller's Case 2
+# error here, the paper's Prop SM effort (Table 3), the saturation study's force total variation at
 # delta = 1e-4, and Case 3 rejection below 1 mm (each the table's ``goal``).
 GOALS = {m.name: m.goal for m in METRICS if m.goal is not None}
 

@@ -1,8 +1,9 @@
 """What ``tune`` writes, rewritten after every command: ``best.yaml`` (``controller`` +
 ``parameters`` of the best feasible COMPLETE trial, the format ``--controller C --parameters
 best.yaml`` reads; none when no trial is feasible, with a note), ``trials.csv``,
-``optimization_history.png``, ``param_importances.png`` (fANOVA, seeded; needs two COMPLETE
-trials, else skipped with a note) and ``tune.json`` (the summary)."""
+``optimization_history.png`` (drawn here, the infeasible trials marked as such),
+``param_importances.png`` (Optuna's fANOVA plot, seeded; needs two COMPLETE trials, else
+skipped with a note) and ``tune.json`` (the summary)."""
 
 import csv
 import dataclasses
@@ -147,18 +148,13 @@ def _plots(study: "optuna.Study", objective: Objective, out: Path,
     import optuna
     from optuna.visualization import matplotlib as plots
 
-    written = []
+    written: list[Path] = []
     complete = [t for t in study.trials if t.state.name == "COMPLETE"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         if complete:
-            ax = plots.plot_optimization_history(study, target_name=_target_name(objective))
-            ax.set_title(f"Optimisation history: {objective.controller}")
-            figure = typing.cast("Figure", ax.figure)
-            figure.set_size_inches(8, 4.5)
-            if all(t.value is not None and t.value > 0 for t in complete):
-                ax.set_yscale("log")
-            figure.tight_layout()
+            figure = history_figure(study, controller=objective.controller,
+                                    target=_target_name(objective))
             files.save_figure(figure, out / "optimization_history.png", dpi=110)
             plt.close(figure)
             written.append(out / "optimization_history.png")
@@ -186,6 +182,48 @@ def _plots(study: "optuna.Study", objective: Objective, out: Path,
         if out / name not in written and (out / name).exists():
             (out / name).unlink()  # an older command's: not this study's state
     return written
+
+
+def history_figure(study: "optuna.Study", *, controller: str, target: str) -> "Figure":
+    """optimization_history.png's figure: each COMPLETE trial's objective value against its
+    number, the feasible ones as dots and the infeasible ones as grey crosses (each with its
+    legend entry, when there is one), and the best feasible value so far as a line only when a
+    trial is feasible (the title says when none is)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    complete = [t for t in study.trials if t.state.name == "COMPLETE" and t.value is not None]
+    feasible = [t for t in complete if t.user_attrs.get("feasible")]
+    infeasible = [t for t in complete if not t.user_attrs.get("feasible")]
+    figure, ax = plt.subplots(figsize=(8, 4.5))
+    if feasible:
+        ax.plot([t.number for t in feasible], [typing.cast(float, t.value) for t in feasible], "o",
+                color="tab:blue", label="feasible trial")
+    if infeasible:
+        ax.plot([t.number for t in infeasible],
+                [typing.cast(float, t.value) for t in infeasible], "x",
+                color="0.45", label="infeasible")
+    if feasible:
+        numbers = [t.number for t in complete]
+        best, line = float("inf"), []
+        for trial in complete:
+            if trial.user_attrs.get("feasible"):
+                best = min(best, typing.cast(float, trial.value))
+            line.append(best if best < float("inf") else float("nan"))
+        ax.step(numbers, line, where="post", color="tab:red", label="best feasible value")
+    if complete and all(t.value is not None and t.value > 0 for t in complete):
+        ax.set_yscale("log")
+    title = f"Optimisation history: {controller}"
+    if complete and not feasible:
+        title += f" (no feasible trial among {len(complete)})"
+    ax.set(xlabel="trial", ylabel=target, title=title)
+    ax.grid(True, which="both", lw=0.3)
+    if complete:
+        ax.legend(fontsize=8)
+    figure.tight_layout()
+    return figure
 
 
 def _target_name(objective: Objective) -> str:

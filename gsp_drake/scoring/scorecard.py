@@ -17,13 +17,17 @@ import os
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gsp_drake import files
-from gsp_drake.control.registry import read_parameters_file, resolve_controller
-from gsp_drake.errors import refusing
+from gsp_drake.control.registry import (
+    make_controller,
+    read_parameters_file,
+    resolve_controller,
+)
+from gsp_drake.errors import RunFailedError, refusing
 from gsp_drake.metrics import METRICS, METRICS_BY_NAME, number
 from gsp_drake.scoring.battery import (
     COLUMNS,
@@ -35,6 +39,9 @@ from gsp_drake.scoring.battery import (
     run_battery,
 )
 from gsp_drake.sweeps.sweep import DEFAULT_SCHEDULER_TIMEOUT_S, check_address
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 REFERENCE = Path(__file__).resolve().parent / "reference" / "scorecard_paper.csv"
 
@@ -116,61 +123,106 @@ def write_scorecard(cards: Sequence[Scorecard], out: "str | os.PathLike[str]", *
             lines.append(f"- {card.controller} failed in {failure['part']}: "
                          f"{failure['status']}: {failure['message']}")
     files.write_text(written[2], "\n".join(lines) + "\n")
-    _figure(rows, kinds, written[3], command)
+    _figure(rows, kinds, written[3])
     return written
 
 
-def _figure(rows: Sequence[Mapping[str, Any]], kinds: Mapping[str, str], path: Path,
-            command: str = "") -> None:
-    """scorecard.png: a bar chart per metric, one bar per controller, the goals dashed."""
+# The scorecard figure's words: each metric's panel title (its unit and which way is better
+# come from ``metrics.METRICS``; a metric without a title here is titled by its name).
+PANEL_TITLES = {
+    "case2_error_m": "Case 2: tracking error",
+    "case2_convergence_steps": "Case 2: convergence time",
+    "case2_effort_N2s": "Case 2: control effort",
+    "case2_force_tv_N": "Case 2: force total variation",
+    "case3_step50_error_m": "Case 3, 50 N step: error",
+    "case3_step100_error_m": "Case 3, 100 N step: error",
+    "case3_step150_error_m": "Case 3, 150 N step: error",
+    "robustness_share": "Case 3 mass × step grid:\nshare of runs below 1 mm",
+    "noise_1e-4_error_m": "sensor noise σ 0.1 mm: error",
+    "noise_1e-3_error_m": "sensor noise σ 1 mm: error",
+    "quantization_1e-5_error_m": "encoder resolution 10 µm: error",
+    "delay_2_error_m": "sensor delay 2 steps: error",
+    "saturation_150N_error_m": "forces saturated at 150 N: error",
+    "failed_runs": "failed runs of the battery",
+}
+# A metric's unit (``ScorecardMetric.unit``) in words, for the y axes.
+UNIT_WORDS = {"m": "metres (m)", "steps": "control steps (1 ms)",
+              "N² s": "force² × time (N² s)", "N": "newtons (N)",
+              "share": "share of the runs (0 to 1)", "runs": "runs"}
+
+
+def _panel(ax: Any, metric: str, rows: Sequence[Mapping[str, Any]], names: Sequence[str],
+           colors: Sequence[str], kinds: Mapping[str, str], labels: Sequence[str]) -> None:
+    """One metric's bars: its title in words, which way is better, its unit in words."""
+    entry = METRICS_BY_NAME[metric]
+    values = np.array([np.nan if r.get(metric) is None else r[metric] for r in rows],
+                      dtype=float)
+    bars = ax.bar(range(len(rows)), np.nan_to_num(values, nan=0.0), color=colors,
+                  edgecolor=["black" if kinds[n] == "scored" else "none" for n in names])
+    for bar, value in zip(bars, values):
+        if not np.isfinite(value):
+            ax.annotate("n/a", (bar.get_x() + bar.get_width() / 2, 0), ha="center",
+                        va="bottom", fontsize=8)
+    finite = values[np.isfinite(values) & (values > 0)]
+    if finite.size and finite.max() / finite.min() > 100:
+        ax.set_yscale("log")
+    better = f"{entry.better} is better"
+    if metric in GOALS:
+        ax.axhline(GOALS[metric], color="black", ls="--", lw=1)
+        better += "; dashed: the goal"
+    ax.set_title(f"{PANEL_TITLES.get(metric, metric)}\n({better})", fontsize=10)
+    if metric == "failed_runs":  # a count: from 0, whole numbers
+        ax.set_ylim(0, max(1.0, np.nanmax(values) * 1.15))
+        ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.set_ylabel(UNIT_WORDS.get(entry.unit, entry.unit), fontsize=9)
+    ax.set_xticks(range(len(rows)), labels, rotation=45, ha="right", fontsize=9)
+    ax.tick_params(axis="y", labelsize=9)
+    ax.set_axisbelow(True)  # grid lines behind the bars
+    ax.grid(True, axis="y", which="both", lw=0.3)
+
+
+def scorecard_figure(rows: Sequence[Mapping[str, Any]],
+                     kinds: Mapping[str, str]) -> "Figure":
+    """scorecard.png's figure: a bar chart per metric, one bar per controller (outlined: scored
+    now), three panels a row so that its words stay readable at a page's width."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     metrics = [k for k in COLUMNS if k != "controller"]
-    columns = 4
+    columns = 3
     lines = math.ceil(len(metrics) / columns)
-    fig, axes = plt.subplots(lines, columns, figsize=(4.2 * columns, 2.9 * lines),
+    fig, axes = plt.subplots(lines, columns, figsize=(3.4 * columns, 3.3 * lines),
                              squeeze=False)
     names = [r["controller"] for r in rows]
-    colors = []
+    colors, labels = [], []
     for name in names:
         try:
-            colors.append(resolve_controller(name).color)
+            entry = resolve_controller(name)
         except ValueError:
             colors.append("grey")
-    for ax, metric in zip(axes.flat, metrics):
-        values = np.array([np.nan if r.get(metric) is None else r[metric] for r in rows],
-                          dtype=float)
-        bars = ax.bar(range(len(rows)), np.nan_to_num(values, nan=0.0), color=colors,
-                      edgecolor=["black" if kinds[n] == "scored" else "none" for n in names])
-        for bar, value in zip(bars, values):
-            if not np.isfinite(value):
-                ax.annotate("n/a", (bar.get_x() + bar.get_width() / 2, 0), ha="center",
-                            va="bottom", fontsize=7)
-        finite = values[np.isfinite(values) & (values > 0)]
-        if finite.size and finite.max() / finite.min() > 100:
-            ax.set_yscale("log")
-        if metric in GOALS:
-            ax.axhline(GOALS[metric], color="black", ls="--", lw=1)
-            ax.set_title(f"{metric} (dashed: goal)", fontsize=9)
+            labels.append(name)
         else:
-            ax.set_title(metric, fontsize=9)
-        if metric == "failed_runs":  # a count: from 0, whole numbers
-            ax.set_ylim(0, max(1.0, np.nanmax(values) * 1.15))
-            ax.yaxis.get_major_locator().set_params(integer=True)
-        ax.set_ylabel(METRICS_BY_NAME[metric].unit, fontsize=8)
-        ax.set_xticks(range(len(rows)), names, rotation=45, ha="right", fontsize=7)
-        ax.set_axisbelow(True)  # grid lines behind the bars
-        ax.grid(True, axis="y", which="both", lw=0.3)
+            colors.append(entry.color)
+            labels.append(entry.label)
+    for ax, metric in zip(axes.flat, metrics):
+        _panel(ax, metric, rows, names, colors, kinds, labels)
     for ax in list(axes.flat)[len(metrics):]:
         ax.set_visible(False)
     references = any(kind == "reference" for kind in kinds.values())
-    fig.suptitle(f"{command or 'Scorecard'}\neach metric per controller" +
-                 (" (outlined: scored now; the others: the shipped reference rows)"
-                  if references else ""), fontsize=10)
-    fig.tight_layout()
+    fig.suptitle("Scorecard: each metric per controller on the paper's battery" +
+                 ("\n(outlined: scored now; the others: the shipped reference rows)"
+                  if references else ""), fontsize=11)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.45 / fig.get_figheight()))  # the title above
+    return fig
+
+
+def _figure(rows: Sequence[Mapping[str, Any]], kinds: Mapping[str, str], path: Path) -> None:
+    """scorecard.png (see ``scorecard_figure``)."""
+    import matplotlib.pyplot as plt
+
+    fig = scorecard_figure(rows, kinds)
     files.save_figure(fig, path, dpi=100)
     plt.close(fig)
 
@@ -222,6 +274,7 @@ def score(controllers: str | Sequence[str], *, out: "str | os.PathLike[str]",
     # The shipped reference rows are of the standard battery: not beside an overlaid one.
     written = write_scorecard(cards, folder, command=command,
                               reference=[] if overlay else None)
+    _raise_controller_failures(cards, folder)
     if html:
         written += _replays(cards, fixed, folder, overlay)
     return ScoreResult(cards, (folder / "scorecard.md").read_text(), written,
@@ -249,15 +302,31 @@ def _check_score(controllers: str | Sequence[str],
         parameters[target] = values
     for name in names:  # every battery sweep checked before any run
         battery_sweeps(name, parameters=parameters.get(name), scenario_overlay=overlay)
+        # Built once: a controller whose __init__ raises is refused here, not 33 failed runs.
+        make_controller(name, **parameters.get(name, {}))
     if scheduler is not None:
         check_address(scheduler)
     return names, parameters, files.writable_folder(out)
 
 
+def _raise_controller_failures(cards: Sequence[Scorecard], folder: Path) -> None:
+    """``RunFailedError`` (one line, after the scorecard is written) if a controller's own
+    code failed in a battery run (``ControllerFailure``: it raised, or gave no six finite
+    forces): its row then measures its bug, not the controller (a robustness share of 0
+    from 33 failed runs looked measured)."""
+    for card in cards:
+        own = [f for f in card.failures if f["message"].startswith("ControllerFailure: ")]
+        if own:
+            first = own[0]["message"].removeprefix("ControllerFailure: ")
+            raise RunFailedError(
+                f"{first} (battery part {own[0]['part']}; its own code failed in {len(own)} "
+                f"battery run(s)): {folder / 'scorecard.md'} counts them as failed runs, not "
+                "measurements")
+
+
 def _replays(cards: Sequence[Scorecard], parameters: Mapping[str, Mapping[str, Any]],
              out: Path, overlay: str | None) -> list[Path]:
     """A Meshcat replay of each scored controller in Case 3."""
-    from gsp_drake.control.registry import make_controller
     from gsp_drake.simulation import replay
     from gsp_drake.simulation.closed_loop import build_closed_loop, simulate
     from gsp_drake.simulation.scenarios import load_scenario

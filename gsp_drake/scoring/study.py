@@ -26,6 +26,7 @@ storage and identity, and its trials run on the sweeps' Dask cluster.
 import contextlib
 import dataclasses
 import datetime
+import errno
 import hashlib
 import json
 import math
@@ -192,14 +193,53 @@ def _move_aside(folder: Path, log: Log) -> None:
     log(f"`new`: the previous study's files are in {kept}")
 
 
+def disk_full(error: BaseException, database: Path) -> files.DiskFullError | None:
+    """A full disk (or quota) met by SQLite (``SQLITE_FULL``: "database or disk is full",
+    not an OSError) or by a file write, as the ``DiskFullError`` of ``database``; None for
+    any other error."""
+    if files.is_disk_full(error):
+        return files.DiskFullError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(database))
+    for cause in (error, error.__cause__, getattr(error, "orig", None)):
+        if cause is not None and "database or disk is full" in str(cause):
+            return files.DiskFullError(errno.ENOSPC, os.strerror(errno.ENOSPC),
+                                       str(database))
+    return None
+
+
 def _storage(optuna: types.ModuleType, database: Path) -> "optuna.storages.RDBStorage":
-    """The study database's storage; ValueError for a file that is not one."""
+    """The study database's storage; ValueError for a file that is not one,
+    ``DiskFullError`` for a disk too full to open it."""
     try:
         return optuna.storages.RDBStorage(f"sqlite:///{database.resolve()}")
     except Exception as error:  # sqlalchemy's DatabaseError, optuna's schema RuntimeError
+        full = disk_full(error, database)
+        if full is not None:
+            raise full from None
         raise ValueError(f"{database}: not an Optuna study database ({type(error).__name__}: "
                          f"{one_line(error)}); use `new` to start the folder over, or "
                          "another `out`") from None
+
+
+def _create_study(optuna: types.ModuleType, database: Path, attr: dict[str, Any]
+                  ) -> "optuna.Study":
+    """A new study at ``database``, made whole beside it and moved in (``files.atomic_path``):
+    a full disk or a kill while it is made leaves no ``tune.db`` (one cut short was refused
+    as "not a gsp-drake tune study" once there was room again), and ``DiskFullError``."""
+    try:
+        with files.atomic_path(database) as temporary:
+            storage = _storage(optuna, temporary)
+            try:
+                study = optuna.create_study(study_name=STUDY_NAME, storage=storage,
+                                            direction="minimize")
+                study.set_user_attr(STUDY_ATTR, attr)
+            finally:
+                storage.engine.dispose()
+    except Exception as error:
+        full = disk_full(error, database)
+        if full is not None:
+            raise full from None
+        raise
+    return optuna.load_study(study_name=STUDY_NAME, storage=_storage(optuna, database))
 
 
 def _open_study(optuna: types.ModuleType, plan: TunePlan, log: Log) -> "optuna.Study":
@@ -209,6 +249,11 @@ def _open_study(optuna: types.ModuleType, plan: TunePlan, log: Log) -> "optuna.S
     if database.exists():
         storage = _storage(optuna, database)
         names = [s.study_name for s in storage.get_all_studies()]
+        if not names:  # Optuna's tables and no study: a creation cut short (a full disk)
+            storage.engine.dispose()
+            log(f"note: {database} holds no study (its creation was cut short): made anew")
+            return _create_study(optuna, database, {"sha256": digest,
+                                                    "identity": plan.identity})
         if STUDY_NAME not in names:
             problem = "is not a gsp-drake tune study"
         else:
@@ -225,10 +270,7 @@ def _open_study(optuna: types.ModuleType, plan: TunePlan, log: Log) -> "optuna.S
                              "previous-<date>/), or use another `out`")
         storage.engine.dispose()
         _move_aside(plan.out, log)
-    storage = _storage(optuna, database)
-    study = optuna.create_study(study_name=STUDY_NAME, storage=storage, direction="minimize")
-    study.set_user_attr(STUDY_ATTR, {"sha256": digest, "identity": plan.identity})
-    return study
+    return _create_study(optuna, database, {"sha256": digest, "identity": plan.identity})
 
 
 def is_evaluated(trial: "optuna.trial.FrozenTrial") -> bool:

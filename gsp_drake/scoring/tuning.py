@@ -74,7 +74,7 @@ def tune(controller: str, objective: "str | os.PathLike[str] | dict | Objective"
          new: bool = False, log: Log = print, client: Any = None) -> TuneResult:
     """Runs (or resumes) the tuning of ``controller`` into ``out``, what ``gsp-drake tune``
     calls; ``objective``: a spec path, its data or an ``Objective``; ``log``: where its
-    progress lines go (a parameter in backticks, `` `new` ``).
+    progress lines go (a parameter in backticks, ```new```).
 
     Raises:
         InputError: an input refused before any trial (the controller, the objective, the

@@ -11,7 +11,7 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from gsp_drake import files
 from gsp_drake.checks import check_number, is_integer, reads_as_float
@@ -42,6 +42,8 @@ MAX_RUN_BYTES = 2 * 1024 ** 3  # what one run may take in memory (peak resident 
 RUN_FIXED_BYTES = 500 * 1024 ** 2  # imports, Drake, compiling kernels, the Diagrams, Meshcat
 RUN_BYTES_PER_STEP = 2400
 
+
+MAX_BASE_CHAIN = 32  # `base:` links a scenario may follow (the loader recurses per link)
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"  # LCM's default group, kept on the host
 
@@ -140,6 +142,18 @@ class HardwareLinkConfig:
 def _bad(field: str, value: object, why: str) -> typing.NoReturn:
     """ValueError ``"{field} = {value!r}: {why}"`` (a scenario adds its name in front)."""
     raise ValueError(f"{field} = {value!r}: {why}")
+
+
+def check_run_memory(duration: float, time_step: float) -> None:
+    """ValueError naming ``duration`` (s) when a run of it at ``time_step`` (s) would take
+    more than ``MAX_RUN_BYTES`` (the measured peak: ``RUN_FIXED_BYTES`` and
+    ``RUN_BYTES_PER_STEP``); what a scenario checks, and a motion file from its two ends."""
+    steps = duration / time_step
+    estimate = RUN_FIXED_BYTES + steps * RUN_BYTES_PER_STEP  # the measured rate
+    if estimate > MAX_RUN_BYTES:
+        _bad("duration", duration,
+             f"{steps:.3g} steps of {time_step:g} s would log {_bytes(estimate)}, "
+             f"more than the {_bytes(MAX_RUN_BYTES)} a run may use")
 
 
 def _plant_config() -> MultibodyPlantConfig:
@@ -258,17 +272,14 @@ class ScenarioConfig:
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
             _bad("duration", self.duration,
                  f"must be a whole number of time steps ({self.time_step:g} s)")
-        estimate = RUN_FIXED_BYTES + steps * RUN_BYTES_PER_STEP  # the measured rate
-        if estimate > MAX_RUN_BYTES:
-            _bad("duration", self.duration,
-                 f"{steps:.3g} steps of {self.time_step:g} s would log {_bytes(estimate)}, "
-                 f"more than the {_bytes(MAX_RUN_BYTES)} a run may use")
+        check_run_memory(self.duration, self.time_step)
         if self.fk_mode not in ("svr", "warm"):
             _bad("fk_mode", self.fk_mode, "must be 'svr' or 'warm'")
 
     def _check_plant(self) -> None:
-        """The seed of the run's random sources and Drake's plant config: its step is the
-        loop's, its solver SAP."""
+        """The seed of the run's random sources, Drake's plant config (its step is the
+        loop's, its solver SAP) and the Simulator's integration scheme (one Drake knows: an
+        unknown one failed only in ``ApplySimulatorConfig``)."""
         if not is_integer(self.random_seed) or not 0 <= self.random_seed < 2 ** 32:
             _bad("random_seed", self.random_seed, "must be an integer in [0, 2**32)")
         if self.plant_config.time_step != self.time_step:
@@ -279,6 +290,10 @@ class ScenarioConfig:
             _bad("plant_config.discrete_contact_approximation",
                  self.plant_config.discrete_contact_approximation,
                  "must be 'sap' (the ball constraints need Drake's SAP solver)")
+        schemes = GetIntegrationSchemes()
+        if self.simulator_config.integration_scheme not in schemes:
+            _bad("simulator_config.integration_scheme",
+                 self.simulator_config.integration_scheme, f"must be one of {schemes}")
 
     def __eq__(self, other: object) -> bool:
         # Drake's config structs compare by identity: compare the plain data.
@@ -492,6 +507,9 @@ def load_scenario(name_or_path: str | Path, *, overlay: str | None = None,
     if path.resolve() in [p.resolve() for p in _chain]:
         raise ValueError(f"scenario {path}: its base chain comes back to itself "
                          f"({' -> '.join(str(p) for p in (*_chain, path))})")
+    if len(_chain) > MAX_BASE_CHAIN:
+        raise ValueError(f"scenario {_chain[0]}: its base chain is more than {MAX_BASE_CHAIN} "
+                         f"bases deep (at {path}); start from a scenario nearer its end")
     raw, _ = files.read_yaml(path, "scenario file")
     base = ScenarioConfig()
     if isinstance(raw, dict) and raw.get("base") is not None:
@@ -501,12 +519,23 @@ def load_scenario(name_or_path: str | Path, *, overlay: str | None = None,
         base.name = ""
     config = _overlay(base, raw, f"scenario file {path}", path.parent)
     config.name = (raw.get("name") if isinstance(raw, dict) else None) or path.stem
-    if overlay:
-        config = _overlay(config, files.parse_yaml(overlay, "`overlay`"),
-                          "`overlay`", Path.cwd())
+    if not overlay:
+        return _checked(config, where=str(path))
+    over = _overlay(config, files.parse_yaml(overlay, "`overlay`"), "`overlay`", Path.cwd())
+    try:
+        return _checked(over, where="`overlay`")
+    except ValueError as error:
+        _checked(config, where=str(path))  # the file's own problem is the file's
+        raise error from None  # the file alone passes: the text's value is refused
+
+
+def _checked(config: ScenarioConfig, *, where: str) -> ScenarioConfig:
+    """``config`` validated, its geometry and controller loaded (a missing or bad geometry
+    file, an unknown controller refused now, by name); ValueError prefixed by ``where``,
+    the file or text that gave it."""
     try:
         config.validate()
-        config.load_geometry()  # a missing or bad geometry file is refused now, by name
+        config.load_geometry()
         if config.controller is not None and config.controller.name:
             from gsp_drake.control.registry import check_controller
 
@@ -516,7 +545,7 @@ def load_scenario(name_or_path: str | Path, *, overlay: str | None = None,
                 raise ValueError(f"scenario {config.name}: controller: {error}") from None
         return config
     except ValueError as error:
-        raise ValueError(f"{path}: {error}") from None
+        raise ValueError(f"{where}: {error}") from None
 
 
 def dump_scenario(scenario: ScenarioConfig) -> str:

@@ -1,5 +1,6 @@
 """The FK estimator of the closed loop: measured leg lengths (readings) -> platform pose."""
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -8,6 +9,7 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem
 from gsp_drake.errors import DivergenceError
 from gsp_drake.geometry import GspGeometry
 from gsp_drake.kinematics.forward import ForwardKinematics
+from gsp_drake.kinematics.initializers import stderr_line
 from gsp_drake.kinematics.poses import dual_quaternion
 
 FK_MODES = ("svr", "warm")
@@ -36,7 +38,9 @@ class FkEstimator(LeafSystem):
     (Frobenius) condition number at the estimate, and 1 where it is above the solver's
     ``condition_limit`` (near a singularity, see ``FkResult``). Leg lengths that are not
     finite and positive, or a solve that does not converge, raise ``DivergenceError`` (signal
-    "pose_estimate") naming the time: no pose is made up.
+    "pose_estimate") naming the time: no pose is made up. A geometry with no trained
+    initializer trains one first (~40 s, cached after): ``log`` says so (default: a line on
+    stderr; None: silent).
 
     .. pydrake_system::
 
@@ -49,12 +53,14 @@ class FkEstimator(LeafSystem):
     """
 
     def __init__(self, geometry: GspGeometry, period: float, mode: str = "warm",
-                 initializer: str = "svr") -> None:
+                 initializer: str = "svr",
+                 log: Callable[[str], object] | None = stderr_line) -> None:
         super().__init__()
         if mode not in FK_MODES:
             raise ValueError(f"FK estimator mode must be one of {FK_MODES}, got {mode!r}")
         self.mode = mode
-        self.fk = ForwardKinematics(geometry, initializer)
+        # A geometry with no trained guess trains one (~40 s, once): ``log`` says so.
+        self.fk = ForwardKinematics(geometry, initializer, log=log)
         self.leg_lengths_input = self.DeclareVectorInputPort("leg_lengths", 6)
         home = np.concatenate([geometry.home_position, geometry.home_quaternion])
         self._pose = self.DeclareDiscreteState(BasicVector(home))

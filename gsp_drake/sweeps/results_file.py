@@ -145,6 +145,13 @@ def folder_lock(folder: str | Path) -> Iterator[None]:
     try:
         os.ftruncate(descriptor, 0)
         os.pwrite(descriptor, f"{os.getpid()}\n".encode(), 0)
+    except OSError as error:  # a full disk: one line (nothing written yet), not a traceback
+        fcntl.flock(descriptor, fcntl.LOCK_UN)
+        os.close(descriptor)
+        if files.is_disk_full(error):
+            raise files.DiskFullError(error.errno, error.strerror, str(path)) from None
+        raise
+    try:
         yield
     finally:
         with contextlib.suppress(OSError):

@@ -196,7 +196,7 @@ def sweep_study(spec: str | Path | Sweep, out: str | Path, *, workers: int | Non
     cluster's options and the folder (writable, not in use, not another study's unless
     ``new``) are checked before any run (``InputError``); an unreachable or lost scheduler is
     a ``SchedulerError`` (a ``RunFailedError``); Ctrl-C / SIGTERM a ``SweepInterrupted``.
-    ``log``: where its progress lines go (a parameter in backticks, `` `new` ``)."""
+    ``log``: where its progress lines go (a parameter in backticks, ```new```)."""
     with refusing():
         sweep = spec if isinstance(spec, Sweep) else load_sweep(spec, max_runs=max_runs)
     return run_studies([(sweep, out)], workers=workers, scheduler=scheduler, log=log, new=new,

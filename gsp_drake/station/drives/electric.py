@@ -1,5 +1,5 @@
 """Electric leg drives: per leg a brushless motor on a ball screw, between the controller's
-leg forces and the plant (issue 16, section 3).
+leg forces and the plant.
 
     leg_force_command --Gain 1/force_per_amp--> current command
         --current loop (discrete first-order LinearSystem)--> loop current
