@@ -176,6 +176,7 @@ LAYERS = (
                                             "gsp_drake.resources", "gsp_drake.files",
                                             "gsp_drake.errors", "gsp_drake.checks",
                                             "gsp_drake.plotting", "gsp_drake.small_matrices",
+                                            "gsp_drake.lazy",
                                             "gsp_drake.lcmtypes")),
     ("Kinematics", ("gsp_drake.kinematics",)),
     ("Model", ("gsp_drake.model",)),

@@ -12,9 +12,9 @@ before. ``__version__`` is the installed package's (``pyproject.toml``, the one 
 written).
 """
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from gsp_drake.lazy import lazy_exports
 from gsp_drake.resources import package_version
 
 if TYPE_CHECKING:  # the type checker sees the names; at run time __getattr__ imports them
@@ -45,15 +45,4 @@ __all__ = sorted(_EXPORTS)
 __version__ = package_version()
 
 
-def __getattr__(name: str) -> Any:
-    """The public name ``name``, imported from its module on first use."""
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'gsp_drake' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    """The module's names with the lazily imported public ones."""
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

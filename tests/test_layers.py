@@ -13,7 +13,7 @@ PACKAGE = Path(gsp_drake.__file__).resolve().parent
 # (two packages of one level, ``station`` and ``stack``, never import each other).
 # docs/concepts.md ("The layers") states the same rule.
 LEVELS = [("lcmtypes", "errors", "files", "resources", "small_matrices", "jacobian", "plotting",
-           "checks"),
+           "checks", "lazy"),
           ("geometry",), ("kinematics",), ("model",), ("control",), ("station", "stack"),
           ("simulation",), ("metrics",), ("hardware",), ("calibration",), ("cueing",),
           ("sweeps",), ("scoring",), ("paper",), ("cli",)]

@@ -5,7 +5,7 @@ workspace fit of a cueing filter, and the cue run with its report.
 that importing the package loads no Drake.
 """
 
-import importlib
+from gsp_drake.lazy import lazy_exports
 
 # Each public name and the module that defines it.
 _EXPORTS = {
@@ -23,14 +23,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str) -> object:
-    """The public name ``name``, imported from its module on first use."""
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'gsp_drake.cueing' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -6,8 +6,9 @@ cluster's options and the folder checked before any run); it, ``load_sweep`` and
 are imported when first used (PEP 562), so that importing the package loads no Drake or Dask.
 """
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from gsp_drake.lazy import lazy_exports
 
 if TYPE_CHECKING:  # the type checker sees the names; at run time __getattr__ imports them
     from gsp_drake.sweeps.spec import Sweep as Sweep
@@ -25,15 +26,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str) -> Any:
-    """The public name ``name``, imported from its module on first use."""
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'gsp_drake.sweeps' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    """The module's names with the lazily imported public ones."""
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
