@@ -6,7 +6,7 @@
 --cv runs K-fold cross-validation of the shared SVR hyper-parameters (gamma, C, epsilon) over a
 grid, scoring the RMS position error (mm) of the predicted pose on the held-out folds, and
 writes the table to models/initializers/svr_cross_validation.json. The defaults in
-gsp_drake.initializers.SvrParameters are the most accurate setting of that table whose
+gsp_drake.kinematics.initializers.SvrParameters are the most accurate setting of that table whose
 expected training time stays within --budget seconds (default 60 s, the time the default
 initializer may take to train); tests/test_initializers.py checks that they agree.
 """
